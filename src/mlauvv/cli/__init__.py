@@ -1,0 +1,66 @@
+"""The ``mlauvv`` command. Each sub-command lives in its own module and adds itself to ``app``."""
+
+from __future__ import annotations
+
+import importlib
+import sys
+
+import typer
+from rich.console import Console
+
+from mlauvv.errors import MlauvvError
+
+app = typer.Typer(
+    name="mlauvv",
+    help="Self-adaptive GNSS-denied UAV navigation by computer vision.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+console = Console()
+
+
+@app.callback()
+def _root() -> None:
+    """Self-adaptive GNSS-denied UAV navigation by computer vision."""
+
+
+err_console = Console(stderr=True)
+
+# Modules that add commands or sub-apps to ``app`` when imported (one per command family).
+COMMAND_MODULES: tuple[str, ...] = ("mlauvv.cli.plugins_cmd",)
+
+EXIT_ERROR = 2
+
+
+def _load_commands() -> None:
+    for mod in COMMAND_MODULES:
+        importlib.import_module(mod)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point: run the CLI, turning :class:`MlauvvError` into one line and exit code 2."""
+    _load_commands()
+    try:
+        app(args=argv, standalone_mode=False)
+    except MlauvvError as exc:
+        err_console.print(f"[bold red]error:[/] {exc}", highlight=False, soft_wrap=True)
+        return EXIT_ERROR
+    except typer.Exit as exc:
+        return exc.exit_code
+    except typer.Abort:
+        err_console.print("aborted")
+        return 130
+    except Exception as exc:
+        # Usage errors of the (possibly vendored) click: they know how to show themselves.
+        if callable(getattr(exc, "show", None)) and isinstance(
+            getattr(exc, "exit_code", None), int
+        ):
+            exc.show()
+            return exc.exit_code
+        raise
+    return 0
+
+
+def run() -> None:  # pragma: no cover - console-script shim
+    sys.exit(main())

@@ -1,0 +1,29 @@
+"""``mlauvv plugins``: every space with its registered plugins."""
+
+from __future__ import annotations
+
+import typer
+from rich.table import Table
+
+from mlauvv.cli import app, console
+from mlauvv.framework.registry import registries
+
+
+@app.command("plugins")
+def plugins_command(
+    space: str = typer.Argument(None, help="Only this space (filters, edges, matchers, ...)."),
+) -> None:
+    """List each space of Rice's model with its registered plugins and where they come from."""
+    regs = registries()
+    chosen = [regs.get(space)] if space else list(regs)
+    for reg in chosen:
+        table = Table(title=f"{reg.space} — {reg.description}", title_justify="left", expand=False)
+        table.add_column("name", style="bold")
+        table.add_column("origin")
+        table.add_column("description")
+        for name in reg:
+            info = reg[name]
+            table.add_row(name, info.origin, info.description)
+        if not len(reg):
+            table.add_row("(none)", "", "")
+        console.print(table)
