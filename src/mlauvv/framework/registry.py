@@ -199,7 +199,8 @@ def build_registries(
     regs = Registries()
     regs.plugin_manager = pm
     # Call each implementation separately so that every entry knows which plugin added it.
-    for impl in reversed(pm.hook.mlauvv_register.get_hookimpls()):
+    # Registration order (built-ins first), so a clash names the built-in as the first owner.
+    for impl in pm.hook.mlauvv_register.get_hookimpls():
         pname = impl.plugin_name
         if pname in builtin_names:
             origin = BUILTIN_ORIGIN
