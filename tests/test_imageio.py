@@ -1,0 +1,55 @@
+"""Image reading: a missing, empty, corrupt or truncated file is named, never a None."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from mlauvv.errors import ImageReadError
+from mlauvv.framework.imageio import image_size, read_image
+
+
+@pytest.fixture
+def jpeg(tmp_path: Path) -> Path:
+    img = (np.random.default_rng(0).random((60, 80, 3)) * 255).astype(np.uint8)
+    p = tmp_path / "frame.jpg"
+    cv2.imwrite(str(p), img)
+    return p
+
+
+def test_reads_colour_and_gray(jpeg):
+    assert read_image(jpeg).shape == (60, 80, 3)
+    assert read_image(jpeg, gray=True).shape == (60, 80)
+
+
+def test_header_size_without_decoding(jpeg, tmp_path):
+    assert image_size(jpeg) == (80, 60)
+    png = tmp_path / "f.png"
+    cv2.imwrite(str(png), np.zeros((7, 9), np.uint8))
+    assert image_size(png) == (9, 7)
+
+
+def test_missing_file(tmp_path):
+    with pytest.raises(ImageReadError, match="not found.*nope.png"):
+        read_image(tmp_path / "nope.png")
+
+
+def test_empty_and_corrupt_files(tmp_path):
+    empty = tmp_path / "empty.jpg"
+    empty.write_bytes(b"")
+    with pytest.raises(ImageReadError, match="empty.*empty.jpg"):
+        read_image(empty)
+    junk = tmp_path / "junk.png"
+    junk.write_bytes(b"this is not an image at all")
+    with pytest.raises(ImageReadError, match="corrupt.*junk.png"):
+        read_image(junk)
+
+
+def test_truncated_jpeg(jpeg):
+    data = jpeg.read_bytes()
+    jpeg.write_bytes(data[: len(data) // 2])
+    with pytest.raises(ImageReadError, match="(truncated|corrupt).*frame.jpg"):
+        read_image(jpeg)
