@@ -15,6 +15,8 @@ from mlauvv.framework.hookspecs import hookimpl
 from mlauvv.framework.pipeline import Pipeline, PipelineSpec
 from mlauvv.framework.registry import SPACES, build_registries, registries
 
+REPO = Path(__file__).resolve().parents[1]
+
 EXPECTED_SPACES = {
     "filters",
     "edges",
@@ -115,40 +117,30 @@ def test_pipeline_spec_round_trips_and_names_unknown_parts():
 
 # --- a third-party plugin distribution, found through the real entry-point machinery -------------
 
-PLUGIN_SOURCE = '''
-"""A third-party edge extractor: zero crossings of the Laplacian."""
-import cv2
-import numpy as np
-from mlauvv import hookimpl
-
-
-class LaplaceEdges:
-    """Laplacian magnitude above a threshold."""
-
-    def __init__(self, *, threshold=20.0):
-        self.threshold = threshold
-
-    def extract(self, image):
-        lap = cv2.Laplacian(image, cv2.CV_16S, ksize=3)
-        return (np.abs(lap) > self.threshold).astype(np.uint8)
-
-
-@hookimpl
-def mlauvv_register(registrar):
-    registrar.add("edges", "laplace", LaplaceEdges, "Laplacian magnitude, thresholded")
-'''
+EXAMPLE = REPO / "examples" / "laplace_plugin"
 
 
 @pytest.fixture
 def third_party_site(tmp_path: Path, monkeypatch) -> Path:
-    """A site directory holding an installed distribution ``mlauvv-laplace`` with an entry point."""
+    """The README's example plugin (examples/laplace_plugin) laid out as pip installs it.
+
+    A site directory with the package and a ``.dist-info`` holding the entry points declared in
+    the example's pyproject.toml: the same files an install writes, found by the same
+    importlib.metadata machinery, without modifying the test environment.
+    """
+    import shutil
+    import tomllib
+
+    meta = tomllib.loads((EXAMPLE / "pyproject.toml").read_text())["project"]
     site = tmp_path / "site"
-    (site / "mlauvv_laplace").mkdir(parents=True)
-    (site / "mlauvv_laplace" / "__init__.py").write_text(PLUGIN_SOURCE)
-    dist = site / "mlauvv_laplace-0.1.0.dist-info"
+    shutil.copytree(EXAMPLE / "mlauvv_laplace", site / "mlauvv_laplace")
+    dist = site / f"{meta['name'].replace('-', '_')}-{meta['version']}.dist-info"
     dist.mkdir()
-    (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: mlauvv-laplace\nVersion: 0.1.0\n")
-    (dist / "entry_points.txt").write_text("[mlauvv]\nlaplace = mlauvv_laplace\n")
+    (dist / "METADATA").write_text(
+        f"Metadata-Version: 2.1\nName: {meta['name']}\nVersion: {meta['version']}\n"
+    )
+    eps = "".join(f"{k} = {v}\n" for k, v in meta["entry-points"]["mlauvv"].items())
+    (dist / "entry_points.txt").write_text("[mlauvv]\n" + eps)
     monkeypatch.syspath_prepend(str(site))
     return site
 
