@@ -1,0 +1,220 @@
+"""The ``flight.toml`` manifest of a flight folder: schema, parsing and validation.
+
+Every key is known; an unknown key or section, a wrong type or an unsupported version is refused
+with the manifest's path and the key in the message (a typo must not silently drop data).
+The format is documented in README.md ("Flight folders") and in :mod:`mlauvv.datasets.folder`.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from mlauvv.errors import DataError
+
+MANIFEST_NAME = "flight.toml"
+FORMAT = "mlauvv-flight"
+VERSION = 1
+
+# section -> {key: accepted python types}; "metadata" is free-form.
+_SCHEMA: dict[str, dict[str, tuple[type, ...]]] = {
+    "": {
+        "format": (str,),
+        "version": (int,),
+        "name": (str,),
+        "crs": (str,),
+        "frames": (dict,),
+        "poses": (dict,),
+        "reference": (dict,),
+        "camera": (dict,),
+        "metadata": (dict,),
+    },
+    "frames": {
+        "glob": (str,),
+        "files": (list,),
+        "width": (int,),
+        "height": (int,),
+        "gray": (bool,),
+    },
+    "poses": {"csv": (str,), "heading_source": (str,), "altitude_source": (str,)},
+    "reference": {"image": (str,), "crs": (str,), "valid": (str,), "gray": (bool,)},
+    "camera": {
+        "fx": (int, float),
+        "fy": (int, float),
+        "cx": (int, float),
+        "cy": (int, float),
+        "width": (int,),
+        "height": (int,),
+        "focal_mm": (int, float),
+        "sensor_width_mm": (int, float),
+        "sensor_height_mm": (int, float),
+        "model": (str,),
+    },
+}
+_PIXEL_KEYS = ("fx", "fy", "cx", "cy")
+_MM_KEYS = ("focal_mm", "sensor_width_mm", "sensor_height_mm")
+
+
+@dataclass(frozen=True)
+class CameraSpec:
+    """The manifest's camera: pixel intrinsics for a ``size``, or a focal length + sensor."""
+
+    pixels: tuple[float, float, float, float] | None = None
+    """``(fx, fy, cx, cy)`` in pixels of images of ``size``."""
+    size: tuple[int, int] | None = None
+    """``(width, height)`` the pixel intrinsics refer to (None: the frames' size)."""
+    mm: tuple[float, float, float] | None = None
+    """``(focal_mm, sensor_width_mm, sensor_height_mm)``."""
+    model: str | None = None
+
+
+@dataclass(frozen=True)
+class Manifest:
+    """A validated ``flight.toml``; paths are as written (relative to :attr:`folder` or absolute)."""
+
+    path: Path
+    name: str
+    crs: str | None
+    frames_glob: str | None
+    frames_files: tuple[str, ...] | None
+    frame_size: tuple[int, int] | None
+    gray: bool
+    poses_csv: str
+    heading_source: str | None
+    altitude_source: str | None
+    camera: CameraSpec
+    reference_image: str | None = None
+    reference_crs: str | None = None
+    reference_valid: str | None = None
+    reference_gray: bool = False
+    metadata: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def folder(self) -> Path:
+        return self.path.parent
+
+    def resolve(self, rel: str) -> Path:
+        """A manifest path made absolute against the folder (absolute paths stay)."""
+        p = Path(rel).expanduser()
+        return p if p.is_absolute() else self.folder / p
+
+
+def manifest_path(path: str | Path) -> Path:
+    """``path`` itself if it is a manifest file, else ``path/flight.toml``; must exist."""
+    p = Path(path)
+    if p.is_dir():
+        p = p / MANIFEST_NAME
+    if not p.is_file():
+        where = p.parent if p.name == MANIFEST_NAME else p
+        if not where.exists():
+            raise DataError(f"flight folder not found: {where}", path=where)
+        raise DataError(
+            f"no flight manifest: {p} does not exist (create one with `mlauvv flight import "
+            f"{p.parent}`)",
+            path=p,
+        )
+    return p
+
+
+def read_manifest(path: str | Path) -> Manifest:
+    """Parse and validate the manifest of the flight folder (or manifest file) ``path``."""
+    p = manifest_path(path)
+    try:
+        doc = tomllib.loads(p.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
+        raise DataError(f"manifest {p} is not valid TOML: {exc}", path=p) from exc
+
+    def fail(msg: str) -> DataError:
+        return DataError(f"manifest {p}: {msg}", path=p)
+
+    if doc.get("format") != FORMAT:
+        raise fail(f"format must be {FORMAT!r}, got {doc.get('format')!r}")
+    version = doc.get("version")
+    if version != VERSION or isinstance(version, bool):
+        raise fail(f"unsupported version {version!r} (this mlauvv reads version {VERSION})")
+    for section, keys in _SCHEMA.items():
+        table = doc if section == "" else doc.get(section, {})
+        prefix = f"[{section}] " if section else ""
+        for key, value in table.items():
+            if key not in keys:
+                valid = ", ".join(keys)
+                raise fail(f"unknown key {prefix}{key!r} (valid: {valid})")
+            if not isinstance(value, keys[key]) or (
+                isinstance(value, bool) and bool not in keys[key]
+            ):
+                wanted = " or ".join(t.__name__ for t in keys[key])
+                raise fail(f"{prefix}{key} must be {wanted}, got {type(value).__name__}")
+    for section in ("frames", "poses", "camera"):
+        if section not in doc:
+            raise fail(f"missing section [{section}]")
+    frames, poses, camera = doc["frames"], doc["poses"], doc["camera"]
+    if ("glob" in frames) == ("files" in frames):
+        raise fail("[frames] needs exactly one of glob or files")
+    files = frames.get("files")
+    if files is not None:
+        if not files or not all(isinstance(f, str) and f for f in files):
+            raise fail("[frames] files must be a non-empty list of file names")
+        if len(set(files)) != len(files):
+            raise fail("[frames] files lists a file twice")
+    size = _pair(frames, "width", "height", "[frames]", fail)
+    if "csv" not in poses:
+        raise fail("[poses] csv is required")
+    ref = doc.get("reference")
+    if ref is not None and "image" not in ref:
+        raise fail("[reference] image is required when the section is present")
+    return Manifest(
+        path=p,
+        name=doc.get("name") or p.parent.name,
+        crs=doc.get("crs"),
+        frames_glob=frames.get("glob"),
+        frames_files=tuple(files) if files is not None else None,
+        frame_size=size,
+        gray=bool(frames.get("gray", False)),
+        poses_csv=poses["csv"],
+        heading_source=poses.get("heading_source"),
+        altitude_source=poses.get("altitude_source"),
+        camera=_camera(camera, fail),
+        reference_image=ref.get("image") if ref else None,
+        reference_crs=ref.get("crs") if ref else None,
+        reference_valid=ref.get("valid") if ref else None,
+        reference_gray=bool(ref.get("gray", False)) if ref else False,
+        metadata=dict(doc.get("metadata", {})),
+    )
+
+
+def _pair(table: dict, a: str, b: str, where: str, fail) -> tuple[int, int] | None:
+    if (a in table) != (b in table):
+        raise fail(f"{where} needs both {a} and {b}, or neither")
+    if a not in table:
+        return None
+    if table[a] < 1 or table[b] < 1:
+        raise fail(f"{where} {a} and {b} must be positive")
+    return int(table[a]), int(table[b])
+
+
+def _camera(cam: dict, fail) -> CameraSpec:
+    has_px = [k for k in _PIXEL_KEYS if k in cam]
+    has_mm = [k for k in _MM_KEYS if k in cam]
+    if has_px and has_mm:
+        raise fail("[camera] gives both pixel intrinsics and focal_mm/sensor size; keep one")
+    for k in (*has_px, *has_mm):
+        if not math.isfinite(cam[k]) or (k not in ("cx", "cy") and cam[k] <= 0):
+            raise fail(f"[camera] {k} must be a positive finite number, got {cam[k]!r}")
+    model = cam.get("model")
+    if has_px:
+        missing = [k for k in _PIXEL_KEYS if k not in cam]
+        if missing:
+            raise fail(f"[camera] missing {', '.join(missing)}")
+        size = _pair(cam, "width", "height", "[camera]", fail)
+        return CameraSpec(pixels=tuple(float(cam[k]) for k in _PIXEL_KEYS), size=size, model=model)
+    if has_mm:
+        missing = [k for k in _MM_KEYS if k not in cam]
+        if missing:
+            raise fail(f"[camera] missing {', '.join(missing)}")
+        if "width" in cam or "height" in cam:
+            raise fail("[camera] width/height go with pixel intrinsics, not with focal_mm")
+        return CameraSpec(mm=tuple(float(cam[k]) for k in _MM_KEYS), model=model)
+    raise fail("[camera] needs fx, fy, cx, cy or focal_mm, sensor_width_mm, sensor_height_mm")
