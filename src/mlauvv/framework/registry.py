@@ -169,6 +169,9 @@ class Registries:
 BUILTIN_PLUGIN_MODULES: tuple[str, ...] = (
     "mlauvv.plugins.filters",
     "mlauvv.plugins.edges",
+    "mlauvv.plugins.neural_edges",
+    "mlauvv.plugins.matchers",
+    "mlauvv.plugins.fusion",
 )
 """Modules holding the built-in ``mlauvv_register`` hooks, registered like third-party ones."""
 

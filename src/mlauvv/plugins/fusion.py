@@ -1,0 +1,435 @@
+"""Fusers: combine visual-odometry displacements with absolute vision fixes.
+
+Role (space ``fusers``), one object per flight::
+
+    fuser = registries().fusers.create("nextpf", q=2.57, n_particles=1000)
+    fuser.initialize(position, covariance, rng=np.random.default_rng(seed))
+    for each frame after the first:
+        est = fuser.step(vo_measurement, fix_or_None)   # = predict(vo); update(fix); estimate()
+
+``predict(displacement)`` takes a ``Measurement(kind="displacement")`` in map metres;
+``update(fix)`` a ``Measurement(kind="absolute")``; both accept invalid measurements (they are
+skipped, with the reason in the returned status). ``estimate()`` returns a
+:class:`FusionEstimate`. Replay (``framework/replay.py``) calls exactly the same ``step`` on the
+logged measurements, so that a fuser given the same parameters, seed and inputs reproduces the
+logged estimates bit for bit. A fuser must draw randomness only from the Generator handed to
+``initialize``.
+
+The state is the 2-D position (easting, northing). Heading is not a particle dimension: the
+navigator turns VO into map metres with its heading prior (see ``plugins/vo.py``), and a
+position-only state keeps the likelihood of a position fix well posed.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from mlauvv.errors import ConfigError, InputError
+from mlauvv.framework.base import Algorithm
+from mlauvv.framework.hookspecs import hookimpl
+from mlauvv.framework.qgaussian import check_q, logpdf_2d, support_halfwidth
+from mlauvv.framework.resampling import effective_sample_size, get_resampler
+from mlauvv.framework.types import Measurement
+
+CHI2_2DOF_95 = 5.991464547107979  # chi-square quantile (2 dof, p = 0.95) for credible ellipses
+
+
+@dataclass(frozen=True)
+class FusionEstimate:
+    """A fuser's belief after a step.
+
+    ``mean``: ``(2,)`` float64 map metres; ``covariance``: ``(2, 2)`` m^2; ``ess``: effective
+    sample size (``n_particles`` for non-particle fusers); ``status``: what the last step did
+    (``"updated"``, ``"no-fix: <reason>"``, ``"fix-outside-support"``, ``"reinitialised"``,
+    ``"initialised"``); ``resampled``: whether the last update resampled.
+    """
+
+    mean: np.ndarray
+    covariance: np.ndarray
+    ess: float
+    n_particles: int
+    status: str = ""
+    resampled: bool = False
+    extras: dict[str, Any] = field(default_factory=dict)
+
+    def ellipse(self, probability: float = 0.95) -> tuple[float, float, float]:
+        """Credible ellipse of a Gaussian with this mean and covariance.
+
+        Returns ``(semi_major_m, semi_minor_m, angle_deg)``, the angle of the major axis
+        counter-clockwise from east. Only 0.95 is tabulated exactly; other probabilities use
+        the 2-dof chi-square quantile ``-2 log(1 - p)``.
+        """
+        if not 0 < probability < 1:
+            raise InputError(f"ellipse: probability must be in (0, 1), got {probability}")
+        k2 = -2.0 * math.log(1.0 - probability)
+        vals, vecs = np.linalg.eigh(0.5 * (self.covariance + self.covariance.T))
+        vals = np.clip(vals, 0.0, None)
+        major = vecs[:, 1]
+        return (
+            float(math.sqrt(k2 * vals[1])),
+            float(math.sqrt(k2 * vals[0])),
+            float(math.degrees(math.atan2(major[1], major[0]))),
+        )
+
+    def as_measurement(self, source: str) -> Measurement:
+        """The estimate as an absolute :class:`Measurement` (for logging and metrics)."""
+        return Measurement(
+            position=self.mean.copy(),
+            covariance=self.covariance.copy(),
+            confidence=float(self.ess / max(self.n_particles, 1)),
+            source=source,
+            kind="absolute",
+        )
+
+
+def _check_cov(cov: Any, what: str) -> np.ndarray:
+    c = np.asarray(cov, dtype=float)
+    if c.shape != (2, 2) or not np.all(np.isfinite(c)):
+        raise InputError(f"{what}: covariance must be a finite 2x2 array, got {c.shape}")
+    c = 0.5 * (c + c.T)
+    if np.linalg.eigvalsh(c).min() <= 0:
+        raise InputError(f"{what}: covariance must be positive definite, got {c.tolist()}")
+    return c
+
+
+class FuserBase(Algorithm):
+    """Shared plumbing: input checks and the canonical ``step`` used by navigator and replay."""
+
+    def _require_init(self) -> None:
+        if not getattr(self, "initialised_", False):
+            raise InputError(f"fuser {self.name!r}: call initialize(position, covariance, rng=)")
+
+    @staticmethod
+    def _check_kind(m: Measurement, kind: str, who: str) -> None:
+        if not isinstance(m, Measurement):
+            raise InputError(f"{who}: expected a Measurement, got {type(m).__name__}")
+        if m.kind != kind:
+            raise InputError(f"{who}: expected a {kind!r} measurement, got {m.kind!r}")
+
+    def step(self, displacement: Measurement | None, fix: Measurement | None) -> FusionEstimate:
+        """One frame: ``predict(displacement)`` if given, ``update(fix)`` if given, then
+        ``estimate()``. This order is the contract replay relies on."""
+        if displacement is not None:
+            self.predict(displacement)
+        status = "no-fix: none given"
+        if fix is not None:
+            status = self.update(fix)
+        est = self.estimate()
+        return FusionEstimate(
+            mean=est.mean,
+            covariance=est.covariance,
+            ess=est.ess,
+            n_particles=est.n_particles,
+            status=status,
+            resampled=bool(getattr(self, "last_resampled_", False)),
+            extras=est.extras,
+        )
+
+    # Subclasses implement these.
+    def initialize(self, position, covariance=None, *, rng: np.random.Generator) -> None:
+        raise NotImplementedError
+
+    def predict(self, displacement: Measurement) -> None:
+        raise NotImplementedError
+
+    def update(self, fix: Measurement) -> str:
+        raise NotImplementedError
+
+    def estimate(self) -> FusionEstimate:
+        raise NotImplementedError
+
+    def summary(self, *, max_particles: int = 0) -> dict[str, Any]:
+        """JSON-ready summary of the belief (for the MCAP ``/fusion/state`` topic)."""
+        est = self.estimate()
+        return {
+            "mean": est.mean.tolist(),
+            "covariance": est.covariance.tolist(),
+            "ess": est.ess,
+            "n_particles": est.n_particles,
+            "ellipse95": list(est.ellipse(0.95)),
+        }
+
+
+class NextPF(FuserBase):
+    """Non-extensive particle filter (NExt-PF): q-Gaussian likelihood of the absolute fix.
+
+    Parameters
+    ----------
+    q : float in [0, 3)
+        Tsallis non-extensivity (eqs. 6-8): 1 is the Gaussian PF, < 1 compact support,
+        > 1 Student-t tails (the paper's best is 2.57).
+    n_particles : particles ``M``.
+    process_noise : std (m) added per axis at every prediction (paper: N(0, 1)), on top of the
+        displacement's own covariance.
+    lost_sigma : std (m) per axis of the motion assumed when the VO displacement is invalid
+        (the particles diffuse around where they were).
+    fix_sigma : std (m) per axis used for a fix that carries no covariance.
+    resample_threshold : resample when ESS < threshold * M (0 never, 1 always).
+    resampler : a scheme of :mod:`mlauvv.framework.resampling` (``systematic`` as in the paper).
+    reinit_after : a fix whose support (q < 1) holds no particle is rejected; after this many
+        consecutive rejections the particles are re-seeded around the fix (the filter is lost).
+        0 never re-seeds.
+    """
+
+    name = "nextpf"
+
+    def __init__(
+        self,
+        *,
+        q: float = 2.57,
+        n_particles: int = 1000,
+        process_noise: float = 1.0,
+        lost_sigma: float = 10.0,
+        fix_sigma: float = 5.0,
+        resample_threshold: float = 0.5,
+        resampler: str = "systematic",
+        reinit_after: int = 3,
+    ) -> None:
+        self.q = q
+        self.n_particles = n_particles
+        self.process_noise = process_noise
+        self.lost_sigma = lost_sigma
+        self.fix_sigma = fix_sigma
+        self.resample_threshold = resample_threshold
+        self.resampler = resampler
+        self.reinit_after = reinit_after
+
+    def _validate(self) -> None:
+        check_q(self.q)
+        if int(self.n_particles) != self.n_particles or self.n_particles < 2:
+            raise ConfigError(f"fuser {self.name!r}: n_particles must be an integer >= 2")
+        for k in ("process_noise", "lost_sigma", "fix_sigma"):
+            v = float(getattr(self, k))
+            if not (math.isfinite(v) and v >= 0) or (k == "fix_sigma" and v == 0):
+                raise ConfigError(f"fuser {self.name!r}: {k} must be finite and >= 0, got {v}")
+        if not 0 <= self.resample_threshold <= 1:
+            raise ConfigError(f"fuser {self.name!r}: resample_threshold must be in [0, 1]")
+        if int(self.reinit_after) != self.reinit_after or self.reinit_after < 0:
+            raise ConfigError(f"fuser {self.name!r}: reinit_after must be an integer >= 0")
+        get_resampler(self.resampler)
+
+    def initialize(self, position, covariance=None, *, rng: np.random.Generator) -> None:
+        """Draw ``M`` particles from ``N(position, covariance)`` (default ``5 I``, the paper's
+        prior variance) with equal weights. ``rng`` is kept for every later draw."""
+        self._validate()
+        if not isinstance(rng, np.random.Generator):
+            raise InputError(f"fuser {self.name!r}: rng must be a numpy.random.Generator")
+        pos = np.asarray(position, dtype=float).reshape(-1)
+        if pos.shape != (2,) or not np.all(np.isfinite(pos)):
+            raise InputError(f"fuser {self.name!r}: initial position must be 2 finite numbers")
+        cov = _check_cov(5.0 * np.eye(2) if covariance is None else covariance, "initialize")
+        self.rng_ = rng
+        self.resample_fn_ = get_resampler(self.resampler)
+        self._seed(pos, cov)
+        self.rejections_ = 0
+        self.last_resampled_ = False
+        self.initialised_ = True
+
+    def _seed(self, pos: np.ndarray, cov: np.ndarray) -> None:
+        m = int(self.n_particles)
+        chol = np.linalg.cholesky(cov)
+        self.particles_ = pos + self.rng_.standard_normal((m, 2)) @ chol.T
+        self.logw_ = np.full(m, -math.log(m))
+
+    def predict(self, displacement: Measurement) -> None:
+        """Move every particle by the displacement plus noise ``N(0, C_vo + process_noise^2 I)``;
+        an invalid displacement diffuses the particles by ``lost_sigma`` instead."""
+        self._require_init()
+        self._check_kind(displacement, "displacement", f"fuser {self.name!r} predict")
+        m = self.particles_.shape[0]
+        noise = self.rng_.standard_normal((m, 2))
+        if displacement.valid:
+            cov = np.eye(2) * float(self.process_noise) ** 2
+            if displacement.covariance is not None:
+                cov = cov + displacement.covariance
+            if cov[0, 0] > 0 and np.linalg.det(cov) > 0:
+                noise = noise @ np.linalg.cholesky(cov).T
+            else:  # process_noise = 0 and no VO covariance: move rigidly
+                noise = noise * 0.0
+            self.particles_ += displacement.position + noise
+        else:
+            self.particles_ += noise * float(self.lost_sigma)
+
+    def update(self, fix: Measurement) -> str:
+        """Weight particles by the q-Gaussian likelihood of ``fix``; resample if ESS is low.
+
+        Returns the status string. With ``q < 1`` a fix whose compact support holds no particle
+        (all likelihoods zero) leaves the weights unchanged (status ``fix-outside-support``);
+        after ``reinit_after`` such fixes in a row the particles are re-seeded from
+        ``N(fix, fix covariance)`` (status ``reinitialised``).
+        """
+        self._require_init()
+        self._check_kind(fix, "absolute", f"fuser {self.name!r} update")
+        self.last_resampled_ = False
+        if not fix.valid:
+            return f"no-fix: {fix.reason}"
+        cov = fix.covariance
+        if cov is None:
+            cov = np.eye(2) * float(self.fix_sigma) ** 2
+        cov = _check_cov(cov, f"fuser {self.name!r} fix from {fix.source!r}")
+        loglik = logpdf_2d(fix.position - self.particles_, cov, self.q)
+        logw = self.logw_ + loglik
+        top = logw.max()
+        if not np.isfinite(top):
+            self.rejections_ += 1
+            if self.reinit_after and self.rejections_ >= self.reinit_after:
+                self._seed(fix.position, cov)
+                self.rejections_ = 0
+                return "reinitialised"
+            return "fix-outside-support"
+        self.rejections_ = 0
+        # Normalise in log space (log-sum-exp) so that tiny likelihoods do not underflow.
+        logw = logw - (top + math.log(np.exp(logw - top).sum()))
+        self.logw_ = logw
+        w = np.exp(logw)
+        m = w.size
+        if effective_sample_size(w) < float(self.resample_threshold) * m:
+            idx = self.resample_fn_(w, self.rng_)
+            self.particles_ = self.particles_[idx]
+            self.logw_ = np.full(m, -math.log(m))
+            self.last_resampled_ = True
+        return "updated"
+
+    def estimate(self) -> FusionEstimate:
+        """Weighted mean and covariance of the particles."""
+        self._require_init()
+        w = np.exp(self.logw_)
+        mean = w @ self.particles_
+        d = self.particles_ - mean
+        cov = (d * w[:, None]).T @ d
+        return FusionEstimate(
+            mean=mean,
+            covariance=0.5 * (cov + cov.T),
+            ess=effective_sample_size(w),
+            n_particles=int(w.size),
+        )
+
+    def summary(self, *, max_particles: int = 0) -> dict[str, Any]:
+        out = super().summary()
+        out["q"] = float(self.q)
+        out["support_halfwidth_sigma"] = support_halfwidth(self.q)
+        if max_particles > 0:
+            # Every k-th particle: deterministic, so logging never consumes the filter's RNG.
+            k = max(1, self.particles_.shape[0] // int(max_particles))
+            out["particles"] = self.particles_[::k][:max_particles].tolist()
+            out["log_weights"] = self.logw_[::k][:max_particles].tolist()
+        return out
+
+
+class GaussianPF(NextPF):
+    """The standard particle filter: NExt-PF with ``q = 1`` (Gaussian likelihood, eq. 7)."""
+
+    name = "pf-gauss"
+
+    def __init__(
+        self,
+        *,
+        n_particles: int = 1000,
+        process_noise: float = 1.0,
+        lost_sigma: float = 10.0,
+        fix_sigma: float = 5.0,
+        resample_threshold: float = 0.5,
+        resampler: str = "systematic",
+        reinit_after: int = 3,
+    ) -> None:
+        super().__init__(
+            q=1.0,
+            n_particles=n_particles,
+            process_noise=process_noise,
+            lost_sigma=lost_sigma,
+            fix_sigma=fix_sigma,
+            resample_threshold=resample_threshold,
+            resampler=resampler,
+            reinit_after=reinit_after,
+        )
+
+
+class KalmanFuser(FuserBase):
+    """Linear Kalman filter on position: predict by the displacement, update by the fix.
+
+    ``use_fixes=False`` turns it into dead reckoning (VO alone), the baseline of Table 3.
+    """
+
+    name = "kalman"
+
+    def __init__(
+        self,
+        *,
+        process_noise: float = 1.0,
+        lost_sigma: float = 10.0,
+        fix_sigma: float = 5.0,
+        use_fixes: bool = True,
+    ) -> None:
+        self.process_noise = process_noise
+        self.lost_sigma = lost_sigma
+        self.fix_sigma = fix_sigma
+        self.use_fixes = use_fixes
+
+    def initialize(self, position, covariance=None, *, rng: np.random.Generator) -> None:
+        """Start at ``position`` with ``covariance`` (default ``5 I``); ``rng`` is unused."""
+        for k in ("process_noise", "lost_sigma", "fix_sigma"):
+            v = float(getattr(self, k))
+            if not (math.isfinite(v) and v >= 0):
+                raise ConfigError(f"fuser {self.name!r}: {k} must be finite and >= 0")
+        pos = np.asarray(position, dtype=float).reshape(-1)
+        if pos.shape != (2,) or not np.all(np.isfinite(pos)):
+            raise InputError(f"fuser {self.name!r}: initial position must be 2 finite numbers")
+        self.mean_ = pos.copy()
+        self.cov_ = _check_cov(5.0 * np.eye(2) if covariance is None else covariance, "init")
+        self.last_resampled_ = False
+        self.initialised_ = True
+
+    def predict(self, displacement: Measurement) -> None:
+        self._require_init()
+        self._check_kind(displacement, "displacement", f"fuser {self.name!r} predict")
+        if displacement.valid:
+            q = np.eye(2) * float(self.process_noise) ** 2
+            if displacement.covariance is not None:
+                q = q + displacement.covariance
+            self.mean_ = self.mean_ + displacement.position
+            self.cov_ = self.cov_ + q
+        else:
+            self.cov_ = self.cov_ + np.eye(2) * float(self.lost_sigma) ** 2
+
+    def update(self, fix: Measurement) -> str:
+        self._require_init()
+        self._check_kind(fix, "absolute", f"fuser {self.name!r} update")
+        if not self.use_fixes:
+            return "no-fix: fixes ignored (dead reckoning)"
+        if not fix.valid:
+            return f"no-fix: {fix.reason}"
+        r = fix.covariance if fix.covariance is not None else np.eye(2) * self.fix_sigma**2
+        r = _check_cov(r, f"fuser {self.name!r} fix from {fix.source!r}")
+        s = self.cov_ + r
+        gain = np.linalg.solve(s.T, self.cov_.T).T
+        self.mean_ = self.mean_ + gain @ (fix.position - self.mean_)
+        cov = (np.eye(2) - gain) @ self.cov_
+        self.cov_ = 0.5 * (cov + cov.T)
+        return "updated"
+
+    def estimate(self) -> FusionEstimate:
+        self._require_init()
+        return FusionEstimate(
+            mean=self.mean_.copy(), covariance=self.cov_.copy(), ess=1.0, n_particles=1
+        )
+
+
+class DeadReckoning(KalmanFuser):
+    """VO alone: integrates the displacements and ignores every fix (Table 3's VO column)."""
+
+    name = "vo-only"
+
+    def __init__(self, *, process_noise: float = 1.0, lost_sigma: float = 10.0) -> None:
+        super().__init__(process_noise=process_noise, lost_sigma=lost_sigma, use_fixes=False)
+
+
+@hookimpl
+def mlauvv_register(registrar) -> None:
+    registrar.add("fusers", "nextpf", NextPF, "NExt-PF: particles, q-Gaussian likelihood")
+    registrar.add("fusers", "pf-gauss", GaussianPF, "particle filter, Gaussian (q=1)")
+    registrar.add("fusers", "kalman", KalmanFuser, "linear Kalman on position")
+    registrar.add("fusers", "vo-only", DeadReckoning, "dead reckoning: VO alone")
