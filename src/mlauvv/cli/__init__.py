@@ -28,7 +28,10 @@ def _root() -> None:
 err_console = Console(stderr=True)
 
 # Modules that add commands or sub-apps to ``app`` when imported (one per command family).
-COMMAND_MODULES: tuple[str, ...] = ("mlauvv.cli.plugins_cmd",)
+COMMAND_MODULES: tuple[str, ...] = (
+    "mlauvv.cli.plugins_cmd",
+    "mlauvv.cli.lut_cmd",
+)
 
 EXIT_ERROR = 2
 

@@ -170,6 +170,7 @@ BUILTIN_PLUGIN_MODULES: tuple[str, ...] = (
     "mlauvv.plugins.filters",
     "mlauvv.plugins.edges",
     "mlauvv.plugins.neural_edges",
+    "mlauvv.plugins.neural_edges",
     "mlauvv.plugins.matchers",
     "mlauvv.plugins.fusion",
 )
