@@ -31,6 +31,7 @@ err_console = Console(stderr=True)
 COMMAND_MODULES: tuple[str, ...] = (
     "mlauvv.cli.plugins_cmd",
     "mlauvv.cli.lut_cmd",
+    "mlauvv.cli.flight_cmd",
 )
 
 EXIT_ERROR = 2
