@@ -1,14 +1,37 @@
-"""Pipelines: ``filter+edge+matcher`` spec strings resolved through the registries."""
+"""Pipelines: ``filter+edge+matcher`` spec strings resolved through the registries.
+
+The paper's nine pipelines are :data:`PAPER_PIPELINES` (its Table 1 order, ids 1..9);
+:data:`PRESETS` names groups of pipelines that a command line can ask for by one word.
+"""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Any
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
 
 from mlauvv.errors import ConfigError
 from mlauvv.framework.registry import Registries, registries
 
+if TYPE_CHECKING:
+    from mlauvv.framework.localize import LocateParams
+    from mlauvv.framework.types import Frame, Measurement, ReferenceMap
+
 PIPELINE_SPACES = ("filters", "edges", "matchers")
+
+PAPER_FILTERS = ("gauss", "average", "none")
+PAPER_EDGES = ("canny", "mlp", "sobel")
+PAPER_PIPELINES: tuple[str, ...] = tuple(f"{f}+{e}+ncc" for f in PAPER_FILTERS for e in PAPER_EDGES)
+"""The MLAUVV paper's nine pipelines {gauss, average, none} x {canny, mlp, sobel} + ncc."""
+
+PRESETS: dict[str, tuple[str, ...]] = {
+    "paper": PAPER_PIPELINES,
+    # The six that need no trained network (handy while comparing classical edges only).
+    "classical": tuple(p for p in PAPER_PIPELINES if "+mlp+" not in p),
+    # The same nine with phase correlation instead of NCC.
+    "paper-phase": tuple(p.replace("+ncc", "+phase") for p in PAPER_PIPELINES),
+}
+"""Named groups of pipelines; each of the nine paper pipelines is also named by its spec."""
 
 
 @dataclass(frozen=True)
@@ -54,6 +77,8 @@ class Pipeline:
     filter: Any
     edge: Any
     matcher: Any
+    # reference id -> (reference, its edge map): see framework.localize.reference_edges.
+    _ref_cache: dict[int, tuple[Any, Any]] = field(default_factory=dict, repr=False, compare=False)
 
     @classmethod
     def from_spec(
@@ -79,3 +104,63 @@ class Pipeline:
     @property
     def name(self) -> str:
         return str(self.spec)
+
+    def locate(
+        self,
+        frame: Frame,
+        reference: ReferenceMap,
+        prior: Any = None,
+        *,
+        window_m: float | None = None,
+        params: LocateParams | None = None,
+    ) -> Measurement:
+        """Absolute fix of ``frame`` on ``reference``; see :func:`mlauvv.framework.localize.locate`.
+
+        ``prior`` is ``(easting, northing)`` or None (whole reference); ``window_m`` the side of
+        the search window in metres (default :data:`~mlauvv.framework.localize.DEFAULT_WINDOW_M`).
+        """
+        from mlauvv.framework.localize import DEFAULT_WINDOW_M, locate
+
+        return locate(
+            self,
+            frame,
+            reference,
+            prior,
+            window_m=DEFAULT_WINDOW_M if window_m is None else window_m,
+            params=params,
+        )
+
+
+def expand_pipelines(names: str | Iterable[str], regs: Registries | None = None) -> list[str]:
+    """Spec strings of ``names``: presets expanded, comma lists split, duplicates dropped.
+
+    Each item is a preset name (:data:`PRESETS`) or a ``filter+edge+matcher`` spec; every part
+    is checked against the registries (``UnknownPluginError`` lists the valid names).
+    """
+    items = [names] if isinstance(names, str) else list(names)
+    out: list[str] = []
+    for item in items:
+        for part in (p.strip() for p in str(item).split(",")):
+            if not part:
+                continue
+            if part in PRESETS:
+                specs: Sequence[str] = PRESETS[part]
+            elif "+" in part:
+                specs = (part,)
+            else:
+                raise ConfigError(
+                    f"unknown pipeline or preset {part!r}; presets: {', '.join(sorted(PRESETS))}; "
+                    "or give filter+edge+matcher, e.g. 'gauss+canny+ncc'"
+                )
+            for spec in specs:
+                ps = PipelineSpec.parse(spec).validate(regs)
+                if str(ps) not in out:
+                    out.append(str(ps))
+    if not out:
+        raise ConfigError("no pipeline given")
+    return out
+
+
+def paper_pipelines(regs: Registries | None = None) -> list[Pipeline]:
+    """The paper's nine pipelines, resolved (needs the ``mlp`` edge extractor registered)."""
+    return [Pipeline.from_spec(spec, regs) for spec in PAPER_PIPELINES]
