@@ -16,12 +16,14 @@ from pathlib import Path
 
 import numpy as np
 
-from mlauvv.backends.binary import binarise, window_inputs
+from mlauvv.backends.binary import binarise, resolve_threshold, window_inputs
+from mlauvv.backends.iverilog import EdgeSimulator
 from mlauvv.backends.lut import apply_lut, check_lut, compile_lut, load_lut
 from mlauvv.backends.mlp import EdgeMLP
 from mlauvv.backends.weights import default_network, load_network
 from mlauvv.framework.base import Algorithm
 from mlauvv.framework.hookspecs import hookimpl
+from mlauvv.framework.types import as_gray
 
 
 class _NeuralEdgeBase(Algorithm):
@@ -82,6 +84,43 @@ class LUTEdges(_NeuralEdgeBase):
         return apply_lut(self._binary(image), self.table())
 
 
+class FPGAEdges(LUTEdges):
+    """The generated FPGA design (line buffers + 512x1 ROM) simulated in Icarus Verilog.
+
+    ``max_width`` sizes the generated line buffers: wider images raise :class:`InputError`.
+    ``stall`` drops ``in_valid`` pseudo-randomly to exercise the stream handshake. Without
+    ``iverilog`` on the PATH, ``extract`` raises :class:`PluginError` with the install hint.
+    Slow (an HDL simulation, ~1 s per 288x360 frame): for verification, not for flights.
+    """
+
+    name = "mlp-fpga"
+
+    def __init__(
+        self,
+        *,
+        threshold: int | None = None,
+        weights: str | None = None,
+        lut: str | None = None,
+        max_width: int = 1024,
+        stall: bool = False,
+    ) -> None:
+        super().__init__(threshold=threshold, weights=weights, lut=lut)
+        self.max_width = max_width
+        self.stall = stall
+
+    def simulator(self) -> EdgeSimulator:
+        sim = getattr(self, "simulator_", None)
+        if sim is None:
+            sim = EdgeSimulator(self.table(), max_width=self.max_width)
+            self.simulator_ = sim
+        return sim
+
+    def extract(self, image: np.ndarray) -> np.ndarray:
+        gray = as_gray(image, name=f"edges {self.name!r} input")
+        thr = resolve_threshold(gray, self.threshold)
+        return self.simulator().run(np.ascontiguousarray(gray), thr, stall=self.stall).edges
+
+
 @hookimpl
 def mlauvv_register(registrar) -> None:
     registrar.add(
@@ -89,4 +128,10 @@ def mlauvv_register(registrar) -> None:
     )
     registrar.add(
         "edges", "mlp-lut", LUTEdges, "Neural edges: the MLP compiled to a 512-entry LUT (CPU)"
+    )
+    registrar.add(
+        "edges",
+        "mlp-fpga",
+        FPGAEdges,
+        "Neural edges: generated Verilog LUT design, simulated (iverilog)",
     )
