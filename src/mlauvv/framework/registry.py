@@ -173,6 +173,7 @@ BUILTIN_PLUGIN_MODULES: tuple[str, ...] = (
     "mlauvv.plugins.neural_edges",
     "mlauvv.plugins.matchers",
     "mlauvv.plugins.fusion",
+    "mlauvv.plugins.vo",
 )
 """Modules holding the built-in ``mlauvv_register`` hooks, registered like third-party ones."""
 
