@@ -33,7 +33,7 @@ import numpy as np
 
 from mlauvv.errors import ConfigError, GeoreferenceError, InputError
 from mlauvv.framework.geometry import north_up_matrix, warp_north_up
-from mlauvv.framework.types import Frame, Measurement, ReferenceMap
+from mlauvv.framework.types import Frame, FrameRecord, Measurement, ReferenceMap
 
 if TYPE_CHECKING:
     from mlauvv.framework.pipeline import Pipeline
@@ -58,20 +58,20 @@ class LocateParams:
     """The clipped window must let the template move this many positions along each axis."""
 
 
-def frame_priors(frame: Frame) -> tuple[float, float]:
-    """``(heading_deg, gsd)`` of ``frame``, or :class:`InputError` naming the missing prior."""
-    who = f"frame {frame.index} ({frame.name or 'unnamed'})"
-    if frame.heading is None or not math.isfinite(frame.heading):
+def frame_priors(record: FrameRecord) -> tuple[float, float]:
+    """``(heading_deg, gsd)`` of a frame record, or :class:`InputError` naming the missing prior."""
+    who = f"frame {record.index} ({record.name or 'unnamed'})"
+    if record.heading is None or not math.isfinite(record.heading):
         raise InputError(
-            f"{who}: heading prior missing ({frame.heading!r}); template matching needs it to "
+            f"{who}: heading prior missing ({record.heading!r}); template matching needs it to "
             "turn the frame north-up"
         )
-    if not (math.isfinite(frame.altitude) and frame.altitude > 0):
+    if not (math.isfinite(record.altitude) and record.altitude > 0):
         raise InputError(
-            f"{who}: altitude prior missing or not positive ({frame.altitude!r}); template "
+            f"{who}: altitude prior missing or not positive ({record.altitude!r}); template "
             "matching needs it to scale the frame to the reference"
         )
-    return float(frame.heading), frame.gsd
+    return float(record.heading), record.camera.gsd(record.altitude)
 
 
 def _check_reference(reference: ReferenceMap) -> None:
@@ -125,7 +125,7 @@ def warp_frame(
     Returns ``(warped uint8 (h, w), valid bool (h, w), (x, y))`` with ``(x, y)`` the warped
     pixel of the camera's principal point ``(cx, cy)``.
     """
-    heading, gsd = frame_priors(frame)
+    heading, gsd = frame_priors(frame.record)
     gray = frame.gray
     warped, valid = warp_north_up(gray, heading, gsd, target_gsd)
     m, _ = north_up_matrix(gray.shape[1], gray.shape[0], heading, gsd, target_gsd)

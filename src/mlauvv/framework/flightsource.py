@@ -1,0 +1,114 @@
+"""Picklable descriptions of where a flight comes from, so that worker processes can re-open it.
+
+A :class:`~mlauvv.framework.types.Flight` holds a loader closure and is not meant to travel
+between processes; a *flight source* is a small frozen dataclass that does (local process pools
+and Dask pickle it internally to ship tasks; no user ever loads such a pickle). Workers use the
+re-opened flight only for its pixel loader and reference: the frame records themselves travel
+with each task, so labels or priors edited in the calling process are kept.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Protocol, runtime_checkable
+
+from mlauvv.errors import ConfigError
+from mlauvv.framework.types import Flight
+
+
+@runtime_checkable
+class FlightSource(Protocol):
+    """Anything with a stable ``key`` and an ``open()`` that builds the same flight anywhere."""
+
+    @property
+    def key(self) -> str: ...
+
+    def open(self) -> Flight: ...
+
+
+@dataclass(frozen=True)
+class FolderFlightSource:
+    """A flight folder (or its ``flight.toml``) on a path every worker can read."""
+
+    path: str
+
+    @property
+    def key(self) -> str:
+        return f"folder:{Path(self.path).resolve()}"
+
+    def open(self) -> Flight:
+        from mlauvv.datasets import load_flight
+
+        return load_flight(self.path)
+
+
+@dataclass(frozen=True)
+class SyntheticFlightSource:
+    """The deterministic synthetic flight of ``seed`` (``n_frames`` None: the preset's default)."""
+
+    seed: int
+    preset: str = "default"
+    n_frames: int | None = None
+
+    @property
+    def key(self) -> str:
+        return f"synthetic:{self.seed}:{self.preset}:{self.n_frames}"
+
+    def open(self) -> Flight:
+        from mlauvv.datasets.synthetic import render_flight
+
+        kwargs: dict[str, Any] = {"seed": self.seed, "preset": self.preset}
+        if self.n_frames is not None:
+            kwargs["n_frames"] = self.n_frames
+        return render_flight(**kwargs)
+
+
+@dataclass(frozen=True)
+class FactoryFlightSource:
+    """``factory()`` builds the flight; it must be picklable (a module-level function/partial)."""
+
+    factory: Callable[[], Flight] = field(compare=False)
+    name: str = "factory"
+
+    @property
+    def key(self) -> str:
+        return f"factory:{self.name}"
+
+    def open(self) -> Flight:
+        return self.factory()
+
+
+def parse_flight_source(text: str) -> FolderFlightSource | SyntheticFlightSource:
+    """``synthetic:SEED[:PRESET[:N_FRAMES]]`` or a flight folder path."""
+    if text.startswith("synthetic:"):
+        parts = text.split(":")[1:]
+        if not 1 <= len(parts) <= 3 or not parts[0]:
+            raise ConfigError(
+                f"flight {text!r}: expected synthetic:SEED[:PRESET[:N_FRAMES]], e.g. synthetic:0"
+            )
+        try:
+            seed = int(parts[0])
+            n = int(parts[2]) if len(parts) == 3 and parts[2] else None
+        except ValueError:
+            raise ConfigError(
+                f"flight {text!r}: SEED and N_FRAMES of synthetic:SEED[:PRESET[:N_FRAMES]] must "
+                "be integers"
+            ) from None
+        if n is not None and n < 1:
+            raise ConfigError(f"flight {text!r}: N_FRAMES must be at least 1")
+        preset = parts[1] if len(parts) >= 2 and parts[1] else "default"
+        return SyntheticFlightSource(seed=seed, preset=preset, n_frames=n)
+    return FolderFlightSource(path=str(text))
+
+
+def source_of(flight: Flight) -> FlightSource | None:
+    """A source that re-opens ``flight`` in another process, when its metadata tells one."""
+    src = flight.metadata.get("flight_source")
+    if isinstance(src, FlightSource):
+        return src
+    manifest = flight.metadata.get("manifest")
+    if isinstance(manifest, str) and Path(manifest).is_file():
+        return FolderFlightSource(manifest)
+    return None
