@@ -1,0 +1,181 @@
+"""Nadir camera frames rendered from a :class:`~.world.WorldRaster`.
+
+Geometry follows :mod:`mlauvv.framework.geometry` exactly: a ground point at offset
+``(de, dn)`` from the camera's ground position appears at image offset
+``ground_to_image(de, dn, heading, gsd)`` from the principal point ``(cx, cy)``.
+
+Per frame: one affine warp of the base raster, plus fine procedural detail (two tileable
+band-limited noise textures anchored to the ground, so consecutive frames agree), scaled by the
+raster's detail-amplitude layer; then optical blur, vignetting, exposure gain and sensor noise.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from mlauvv.datasets.synthetic.world import WorldRaster
+from mlauvv.errors import ConfigError
+from mlauvv.framework.geometry import image_to_ground
+from mlauvv.framework.types import CameraIntrinsics
+
+_DETAIL_GSD = 0.08  # m/px of the detail textures
+_DETAIL_SIZES = (256, 199)  # tile sizes (px); co-prime so the sum repeats only every ~4 km
+
+
+def frame_to_raster_matrix(
+    position: tuple[float, float],
+    heading: float,
+    gsd: float,
+    camera: CameraIntrinsics,
+    raster_gsd: float,
+    west: float,
+    north: float,
+) -> np.ndarray:
+    """``2x3`` affine taking frame pixel ``(u, v)`` to raster pixel ``(col, row)``.
+
+    Built from :func:`image_to_ground` (linear in the pixel offsets) at three points.
+    """
+    du = np.array([0.0, 1.0, 0.0]) - camera.cx
+    dv = np.array([0.0, 0.0, 1.0]) - camera.cy
+    de, dn = image_to_ground(du, dv, heading, gsd)
+    col = (position[0] + de - west) / raster_gsd - 0.5
+    row = (north - (position[1] + dn)) / raster_gsd - 0.5
+    return np.array(
+        [[col[1] - col[0], col[2] - col[0], col[0]], [row[1] - row[0], row[2] - row[0], row[0]]]
+    )
+
+
+def _detail_texture(rng: np.random.Generator, size: int) -> np.ndarray:
+    """Tileable ``float32 (size, size)`` noise, unit std, periods between 0.25 and 1.2 m."""
+    spec = np.fft.fft2(rng.standard_normal((size, size)))
+    f = np.fft.fftfreq(size, d=_DETAIL_GSD)
+    radius = np.hypot(f[:, None], f[None, :])
+    band = (radius >= 1 / 1.2) & (radius <= 1 / 0.25)
+    tex = np.real(np.fft.ifft2(spec * band)).astype(np.float32)
+    return tex / max(float(tex.std()), 1e-9)
+
+
+@dataclass(frozen=True)
+class CameraEffects:
+    """Photometric effects of the UAV camera."""
+
+    noise_std: float = 2.0
+    """Sensor noise std in gray levels."""
+    blur_sigma: tuple[float, float] = (0.3, 0.8)
+    """Per-frame optical blur sigma (px), drawn uniformly in this range."""
+    vignetting: float = 0.25
+    """Relative darkening at the image corners."""
+    detail: bool = True
+    """Add the fine ground detail that the base raster is too coarse to hold."""
+    color: bool = False
+    """BGR frames when True, gray otherwise."""
+
+    def __post_init__(self) -> None:
+        lo, hi = self.blur_sigma
+        if not (0 <= lo <= hi <= 10):
+            raise ConfigError(
+                f"camera: blur_sigma must be 0 <= lo <= hi <= 10, got {self.blur_sigma}"
+            )
+        if not (0 <= self.noise_std <= 50):
+            raise ConfigError(f"camera: noise_std must be in [0, 50], got {self.noise_std}")
+        if not (0 <= self.vignetting < 1):
+            raise ConfigError(f"camera: vignetting must be in [0, 1), got {self.vignetting}")
+
+
+class FrameRenderer:
+    """Renders frames of ``camera`` over ``raster``; all randomness comes from the caller's rng."""
+
+    def __init__(
+        self,
+        raster: WorldRaster,
+        camera: CameraIntrinsics,
+        effects: CameraEffects,
+        *,
+        detail_seed: int = 0,
+    ):
+        self.raster, self.camera, self.effects = raster, camera, effects
+        self._src = raster.image if effects.color else raster.gray
+        h, w = camera.height, camera.width
+        v, u = np.mgrid[0:h, 0:w].astype(np.float32)
+        r2 = ((u - camera.cx) ** 2 + (v - camera.cy) ** 2) / ((w / 2) ** 2 + (h / 2) ** 2)
+        self._vignette = (1 - effects.vignetting * r2).astype(np.float32)
+        if effects.color:
+            self._vignette = self._vignette[..., None]
+        trng = np.random.default_rng(detail_seed)
+        self._textures = [_detail_texture(trng, n) for n in _DETAIL_SIZES]
+        # A bank of sensor noise, cropped at a random offset per frame: far cheaper than fresh draws.
+        self._bank = trng.standard_normal((h + 97, w + 131)).astype(np.float32)
+
+    def matrix(self, position: tuple[float, float], heading: float, altitude: float) -> np.ndarray:
+        """Frame pixel -> raster pixel affine for a camera at ``altitude`` m over ``position``."""
+        r = self.raster
+        return frame_to_raster_matrix(
+            position, heading, self.camera.gsd(altitude), self.camera, r.gsd, r.west, r.north
+        )
+
+    def _detail(self, position, heading: float, altitude: float) -> np.ndarray:
+        """Sum of the detail textures, anchored to map metres, ``float32 (H, W)``."""
+        cam = self.camera
+        m = frame_to_raster_matrix(position, heading, cam.gsd(altitude), cam, _DETAIL_GSD, 0.0, 0.0)
+        out = np.zeros((cam.height, cam.width), np.float32)
+        for tex in self._textures:
+            n = tex.shape[0]
+            mt = m.copy()
+            mt[:, 2] %= n  # wrap-around texture: keep coordinates small for exact fixed-point maths
+            out += cv2.warpAffine(
+                tex,
+                mt,
+                (cam.width, cam.height),
+                flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+                borderMode=cv2.BORDER_WRAP,
+            )
+        return out * np.float32(1 / math.sqrt(len(self._textures)))
+
+    def render(
+        self,
+        position: tuple[float, float],
+        heading: float,
+        altitude: float,
+        *,
+        exposure: float = 1.0,
+        rng: np.random.Generator,
+    ) -> np.ndarray:
+        """One frame: ``uint8 (H, W)`` gray, or ``(H, W, 3)`` BGR when ``effects.color``."""
+        cam, fx = self.camera, self.effects
+        size = (cam.width, cam.height)
+        m = self.matrix(position, heading, altitude)
+        flags = cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP
+        img = cv2.warpAffine(self._src, m, size, flags=flags, borderMode=cv2.BORDER_REFLECT).astype(
+            np.float32
+        )
+        if fx.detail:
+            amp = cv2.warpAffine(
+                self.raster.amp, m, size, flags=flags, borderMode=cv2.BORDER_REFLECT
+            )
+            d = amp.astype(np.float32) * self._detail(position, heading, altitude)
+            img += d[..., None] if fx.color else d
+        sigma = rng.uniform(*fx.blur_sigma)
+        if sigma > 0.05:
+            img = cv2.GaussianBlur(img, (0, 0), sigma)
+        img *= self._vignette * np.float32(exposure)
+        if fx.noise_std > 0:
+            bh, bw = self._bank.shape
+            oy, ox = rng.integers(0, bh - cam.height + 1), rng.integers(0, bw - cam.width + 1)
+            crop = self._bank[oy : oy + cam.height, ox : ox + cam.width]
+            if fx.color:
+                oy2, ox2 = rng.integers(0, bh - cam.height + 1), rng.integers(0, bw - cam.width + 1)
+                crop = np.stack(
+                    [
+                        crop,
+                        self._bank[oy2 : oy2 + cam.height, ox2 : ox2 + cam.width],
+                        crop[::-1, ::-1],
+                    ],
+                    axis=2,
+                )
+            img += np.float32(fx.noise_std) * crop
+        np.clip(img + 0.5, 0, 255, out=img)
+        return img.astype(np.uint8)

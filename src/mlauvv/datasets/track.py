@@ -1,0 +1,201 @@
+"""Priors derived from a GPS track and image motion, for imported flights.
+
+* :func:`track_headings`: direction of travel at each frame, smoothed over adjacent segments.
+* :func:`measure_pair_motion`: for consecutive frames, register the images (SIFT + RANSAC
+  similarity) and compare the image motion with the GPS displacement. That gives, per pair, the
+  frame's ground sampling distance (metres of GPS baseline per pixel of image motion) and the
+  ground direction of the image top. Over many pairs their medians calibrate what a GPS log
+  alone does not hold: the height above ground and the camera's mounting/crab angle.
+
+All angles are degrees clockwise from north (the heading convention of
+:mod:`mlauvv.framework.geometry`).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from mlauvv.framework.imageio import read_image
+
+
+def wrap180(deg: np.ndarray | float) -> np.ndarray:
+    """Angles wrapped to ``[-180, 180)``."""
+    return (np.asarray(deg, dtype=float) + 180.0) % 360.0 - 180.0
+
+
+def circular_median(deg: Sequence[float]) -> float:
+    """A robust central angle: median of the deviations from the circular mean, in [0, 360)."""
+    a = np.radians(np.asarray(deg, dtype=float))
+    mean = math.atan2(float(np.sin(a).sum()), float(np.cos(a).sum()))
+    d = wrap180(np.degrees(a - mean))
+    return float((math.degrees(mean) + np.median(d)) % 360.0)
+
+
+def track_headings(positions: np.ndarray, *, min_step_m: float = 0.5) -> np.ndarray:
+    """``(N,)`` direction of travel (deg) at each frame from ``(N, 2)`` positions (NaN = unknown).
+
+    The direction at frame i is that of the sum of the unit vectors of the track segments on
+    either side of it (and half-weighted the next ones out), which smooths GPS noise and gives
+    the mid-turn direction at a turn. Steps under ``min_step_m`` (hovering, GPS jitter) are
+    ignored. NaN where no moving segment is near.
+    """
+    p = np.asarray(positions, dtype=float)
+    n = len(p)
+    seg = np.diff(p, axis=0)
+    length = np.hypot(seg[:, 0], seg[:, 1]) if n > 1 else np.zeros(0)
+    ok = np.isfinite(length) & (length >= min_step_m)
+    unit = np.zeros_like(seg)
+    unit[ok] = seg[ok] / length[ok, None]
+    out = np.full(n, np.nan)
+    for i in range(n):
+        v = np.zeros(2)
+        for k, w in ((i - 1, 1.0), (i, 1.0), (i - 2, 0.5), (i + 1, 0.5)):
+            if 0 <= k < len(unit):
+                v += w * unit[k]
+        if np.hypot(*v) > 1e-9 and np.all(np.isfinite(p[i])):
+            out[i] = math.degrees(math.atan2(v[0], v[1])) % 360.0
+    return out
+
+
+@dataclass(frozen=True)
+class PairMotion:
+    """Image motion between frames ``i`` and ``j`` compared with their GPS displacement."""
+
+    i: int
+    j: int
+    gsd: float
+    """Metres of GPS baseline per pixel of image motion (at the frames' resolution)."""
+    heading: float
+    """Ground direction of the image top (deg), from the motion's direction."""
+    track: float
+    """Direction of the GPS displacement (deg)."""
+    inliers: int
+
+
+def measure_pair_motion(
+    paths: Sequence[Path],
+    positions: np.ndarray,
+    *,
+    max_pairs: int = 24,
+    max_width: int = 640,
+    min_baseline_m: float = 3.0,
+    progress: Callable[[int, int], None] | None = None,
+) -> list[PairMotion]:
+    """Register up to ``max_pairs`` evenly spread consecutive frame pairs; the ones that matched.
+
+    ``positions`` is ``(N, 2)`` map metres (NaN = unknown). Images are reduced to at most
+    ``max_width`` pixels for speed; results are in the frames' own pixels.
+    """
+    pos = np.asarray(positions, dtype=float)
+    cand = [
+        i
+        for i in range(len(paths) - 1)
+        if np.all(np.isfinite(pos[i : i + 2]))
+        and np.hypot(*(pos[i + 1] - pos[i])) >= min_baseline_m
+    ]
+    if len(cand) > max_pairs:
+        cand = [cand[k] for k in np.linspace(0, len(cand) - 1, max_pairs).round().astype(int)]
+    sift = cv2.SIFT_create(nfeatures=1500)
+    cache: dict[int, tuple] = {}
+
+    def features(k: int):
+        if k not in cache:
+            gray = read_image(paths[k], gray=True)
+            h, w = gray.shape
+            s = min(1.0, max_width / w)
+            small = cv2.resize(gray, None, fx=s, fy=s, interpolation=cv2.INTER_AREA) if s < 1 else gray
+            kp, desc = sift.detectAndCompute(small, None)
+            pts = np.float32([q.pt for q in kp]).reshape(-1, 2) / s
+            for old in [o for o in cache if o < k - 1]:  # pairs advance: keep memory flat
+                del cache[old]
+            cache[k] = (pts, desc, (w, h))
+        return cache[k]
+
+    matcher = cv2.BFMatcher(cv2.NORM_L2)
+    out: list[PairMotion] = []
+    for done, i in enumerate(cand, start=1):
+        pa, da, (w, h) = features(i)
+        pb, db, _ = features(i + 1)
+        if progress is not None:
+            progress(done, len(cand))
+        if da is None or db is None or len(da) < 8 or len(db) < 8:
+            continue
+        knn = matcher.knnMatch(da, db, k=2)
+        good = [m[0] for m in knn if len(m) == 2 and m[0].distance < 0.75 * m[1].distance]
+        if len(good) < 15:
+            continue
+        src = pa[[g.queryIdx for g in good]]
+        dst = pb[[g.trainIdx for g in good]]
+        m, inl = cv2.estimateAffinePartial2D(
+            src, dst, method=cv2.RANSAC, ransacReprojThreshold=3.0 * w / min(w, max_width)
+        )
+        if m is None or inl is None or int(inl.sum()) < 12:
+            continue
+        scale = math.hypot(m[0, 0], m[1, 0])
+        if not 0.7 < scale < 1.4:  # frames of one flight at similar heights: a false match
+            continue
+        c = np.array([(w - 1) / 2.0, (h - 1) / 2.0])
+        du, dv = m[:, :2] @ c + m[:, 2] - c  # where frame i's centre lands in frame j
+        de, dn = pos[i + 1] - pos[i]
+        moved = math.hypot(du, dv)
+        if moved < 2.0:
+            continue
+        # The ground point below camera i lies at -(de, dn) from camera j, seen at (du, dv):
+        # bearing on the ground = bearing in the image (from its top) + heading.
+        heading = math.degrees(math.atan2(-de, -dn)) - math.degrees(math.atan2(du, -dv))
+        out.append(
+            PairMotion(
+                i=i,
+                j=i + 1,
+                gsd=math.hypot(de, dn) / moved,
+                heading=heading % 360.0,
+                track=math.degrees(math.atan2(de, dn)) % 360.0,
+                inliers=int(inl.sum()),
+            )
+        )
+    return out
+
+
+@dataclass(frozen=True)
+class HeadingCorrection:
+    """How image motion corrected a heading prior: a constant offset plus quarter turns."""
+
+    offset: float
+    """Constant offset (deg) added to every frame (camera mount, crab angle, yaw bias)."""
+    quarter_turns: np.ndarray
+    """``(N,)`` int in 0..3: extra multiples of 90 deg per frame (e.g. a leg flown backwards)."""
+    pairs: int
+
+
+def correct_headings(base: np.ndarray, pairs: Sequence[PairMotion]) -> HeadingCorrection:
+    """Fit ``heading = base + offset + 90 * k_i`` to the image-motion headings of ``pairs``.
+
+    ``base`` is the ``(N,)`` prior (GPS track or a yaw column, NaN = unknown). Each pair votes
+    for the quarter turn nearest to its residual; a frame takes the majority vote of its three
+    nearest pairs (a single bad registration is outvoted), and ``offset`` is the circular median
+    of the residuals left. With no usable pair the correction is zero.
+    """
+    n = len(base)
+    res = []
+    for p in pairs:
+        b = base[p.i]
+        if np.isfinite(b):
+            res.append((p.i, float(wrap180(p.heading - b))))
+    if not res:
+        return HeadingCorrection(0.0, np.zeros(n, dtype=int), 0)
+    idx = np.array([i for i, _ in res])
+    r = np.array([v for _, v in res])
+    k = np.rint(r / 90.0).astype(int) % 4
+    offset = float(wrap180(circular_median(r - 90.0 * k)))
+    turns = np.zeros(n, dtype=int)
+    for f in range(n):
+        near = np.argsort(np.abs(idx - f), kind="stable")[:3]
+        votes = np.bincount(k[near], minlength=4)
+        turns[f] = int(np.argmax(votes)) if votes.max() > 1 else int(k[near[0]])
+    return HeadingCorrection(offset, turns, len(res))
