@@ -170,10 +170,11 @@ BUILTIN_PLUGIN_MODULES: tuple[str, ...] = (
     "mlauvv.plugins.filters",
     "mlauvv.plugins.edges",
     "mlauvv.plugins.neural_edges",
-    "mlauvv.plugins.neural_edges",
     "mlauvv.plugins.matchers",
     "mlauvv.plugins.fusion",
     "mlauvv.plugins.vo",
+    "mlauvv.plugins.features",
+    "mlauvv.selectors.plugin",
 )
 """Modules holding the built-in ``mlauvv_register`` hooks, registered like third-party ones."""
 

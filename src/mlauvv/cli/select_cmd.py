@@ -1,0 +1,370 @@
+"""``mlauvv features``, ``mlauvv train``, ``mlauvv select-eval``, ``mlauvv export-aslib``.
+
+Features for a table's frames come from, in order: ``--features-table F.csv``; ``--flight``
+(a flight folder or ``synthetic:SEED[:PRESET[:N]]``, features computed now); or the file
+``<table>.features.csv`` beside the table (made by ``mlauvv features FLIGHT --out ...``).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import typer
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
+from rich.table import Table
+
+from mlauvv.cli import app, console
+from mlauvv.errors import ConfigError, DataError
+
+TABLE_OPT = typer.Option(..., "--table", help="Performance table CSV (from 'mlauvv evaluate').")
+FEAT_TABLE_OPT = typer.Option(
+    None, "--features-table", help="Feature table CSV for the table's frames."
+)
+FLIGHT_OPT = typer.Option(
+    None, "--flight", help="Flight folder or synthetic:SEED to compute features from."
+)
+SPEC_OPT = typer.Option(
+    "stats8", "--features", help="Feature extractors, e.g. stats8 or stats8+hist."
+)
+CRIT_OPT = typer.Option(
+    None, "--criteria", help="Weights, e.g. 'error=1,time_ms=0.05' (default error=1)."
+)
+INVALID_OPT = typer.Option(
+    None, "--invalid-error", help="Error (m) charged to an invalid fix (default: worst in table)."
+)
+DROP_OPT = typer.Option(
+    False, "--drop-incomplete", help="Drop frames lacking some pipeline instead of failing."
+)
+
+
+def _progress() -> Progress:
+    return Progress(
+        TextColumn("[progress.description]{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        console=console,
+        transient=True,
+    )
+
+
+def _open_flight(text: str):
+    from mlauvv.framework.flightsource import parse_flight_source
+
+    return parse_flight_source(text).open()
+
+
+def _features_df(flight_text: str, spec: str, frames=None):
+    from mlauvv.selectors.featuretable import compute_feature_table
+
+    flight = _open_flight(flight_text)
+    with _progress() as bar:
+        task = bar.add_task(
+            "features", total=len(frames) if frames is not None else len(flight.records)
+        )
+        return compute_feature_table(
+            flight, spec=spec, frames=frames, progress=lambda i, n: bar.update(task, completed=i)
+        )
+
+
+def load_data(
+    table: Path,
+    *,
+    features_table: Path | None,
+    flight: str | None,
+    spec: str,
+    criteria: str | None,
+    invalid_error: float | None,
+    drop_incomplete: bool,
+):
+    """The table's :class:`SelectionData` with features attached (see module docstring)."""
+    from mlauvv.plugins.features import make_features
+    from mlauvv.selectors.featuretable import default_feature_path, read_feature_table
+    from mlauvv.selectors.targets import Criteria, SelectionData
+
+    crit = Criteria.parse(criteria, invalid_error_m=invalid_error)
+    data = SelectionData.from_table(Path(table), crit, drop_incomplete=drop_incomplete)
+    names = make_features(spec).feature_names
+    if features_table is not None:
+        df = read_feature_table(features_table, names)
+    elif flight is not None:
+        df = _features_df(flight, spec, frames=data.frames.tolist())
+    else:
+        beside = default_feature_path(table)
+        if not beside.is_file():
+            raise DataError(
+                f"no features for {table}: give --features-table, --flight, or create {beside} "
+                "with 'mlauvv features FLIGHT --out ...'"
+            )
+        df = read_feature_table(beside, names)
+    return data.with_features(df, names=names)
+
+
+def _parse_params(items: list[str] | None) -> dict[str, object]:
+    out: dict[str, object] = {}
+    for item in items or []:
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip():
+            raise ConfigError(f"--param {item!r}: expected NAME=VALUE, e.g. generations=20")
+        v: object = value.strip()
+        for conv in (int, float):
+            try:
+                v = conv(value)
+                break
+            except ValueError:
+                continue
+        out[key.strip()] = v
+    return out
+
+
+def _fmt(v: float, pct: bool = False) -> str:
+    if not np.isfinite(v):
+        return "n/a"
+    return f"{100 * v:.1f} %" if pct else f"{v:.1f}"
+
+
+@app.command("features")
+def features_command(
+    flight: str = typer.Argument(..., help="Flight folder or synthetic:SEED[:PRESET[:N]]."),
+    out: Path = typer.Option(..., "--out", help="Feature table CSV to write."),
+    spec: str = SPEC_OPT,
+) -> None:
+    """Compute the feature table (one row per frame) of a flight."""
+    from mlauvv.selectors.featuretable import write_feature_table
+
+    df = _features_df(flight, spec)
+    write_feature_table(df, out)
+    console.print(f"{len(df)} frames x {df.shape[1] - 2} features ({spec}) -> {out}")
+
+
+@app.command("train")
+def train_command(
+    table: Path = TABLE_OPT,
+    out: Path = typer.Option(..., "--out", help="Model file (JSON) to write."),
+    selector: str = typer.Option(
+        "mlp", "--selector", help="Registered selector: mlp, bayes-net, ..."
+    ),
+    target: str = typer.Option("class", "--target", help="class (paper) or frame."),
+    split: float = typer.Option(
+        0.7, "--split", help="Training share of all frames (0.3, 0.5, 0.7)."
+    ),
+    val: float = typer.Option(0.3, "--val", help="Held-out validation share."),
+    cv: int = typer.Option(0, "--cv", help="Also report K-fold CV hit ratio on the training part."),
+    seed: int = typer.Option(0, "--seed", help="Seed of the split, CV folds and selector."),
+    features_table: Path | None = FEAT_TABLE_OPT,
+    flight: str | None = FLIGHT_OPT,
+    spec: str = SPEC_OPT,
+    criteria: str | None = CRIT_OPT,
+    invalid_error: float | None = INVALID_OPT,
+    drop_incomplete: bool = DROP_OPT,
+    param: list[str] = typer.Option(
+        None, "--param", help="Selector parameter NAME=VALUE (repeatable)."
+    ),
+) -> None:
+    """Train a selector on part of a table, validate it on the held-out frames, save it."""
+    from mlauvv.selectors import evaluation as ev
+    from mlauvv.selectors.persistence import SelectorModel, save_model
+    from mlauvv.selectors.targets import make_targets, split_frames
+
+    data = load_data(
+        table, features_table=features_table, flight=flight, spec=spec, criteria=criteria,
+        invalid_error=invalid_error, drop_incomplete=drop_incomplete,
+    )  # fmt: skip
+    params = _parse_params(param)
+    if "random_state" not in params and "random_state" in _param_names(selector):
+        params["random_state"] = seed
+    tr, va = split_frames(data.labels, train=split, val=val, rng=np.random.default_rng(seed))
+    train, vdata = data.subset(tr), data.subset(va)
+    y_tr, cmap = make_targets(train, target)
+    sel = ev.fit_selector(selector, train, y_tr, params=params)
+    y_va = ev._val_targets(vdata, target, cmap)
+    pred = ev.predict_selector(sel, vdata)
+    sbs = ev.single_best(train)
+    sbs_cost = ev.accumulated_cost(vdata, np.full(len(vdata), sbs))
+    vbs_cost = float(vdata.cost.min(axis=1).sum())
+    t = Table(
+        title=f"{selector} ({target} targets, split {split:g}, seed {seed})", title_justify="left"
+    )
+    for c in (
+        "frames train/val",
+        "hit ratio",
+        "acc. error (m)",
+        "SBS acc. error",
+        "VBS acc. error",
+        "closed gap",
+    ):
+        t.add_column(c, justify="right")
+    n = len(vdata)
+    t.add_row(
+        f"{len(train)}/{n}",
+        _fmt(ev.hit_ratio(pred, y_va), pct=True),
+        _fmt(ev.accumulated_error(vdata, pred)),
+        f"{_fmt(ev.accumulated_error(vdata, np.full(n, sbs)))} ({sbs})",
+        _fmt(float(vdata.error_filled[np.arange(n), np.argmin(vdata.cost, axis=1)].sum())),
+        _fmt(ev.closed_gap(sbs_cost, vbs_cost, ev.accumulated_cost(vdata, pred))),
+    )
+    console.print(t)
+    if cv:
+        scores = _cv_hits(selector, train, y_tr, cv, seed, params)
+        console.print(
+            f"{cv}-fold CV hit ratio on the training part: {100 * np.mean(scores):.1f} % +- {100 * np.std(scores):.1f}"
+        )
+    model = SelectorModel(
+        selector_name=selector, selector=sel, pipelines=list(data.pipelines), feature_spec=spec,
+        feature_names=list(data.feature_names), target=target, class_map=cmap,
+        criteria=data.criteria.to_dict(),
+    )  # fmt: skip
+    save_model(model, out)
+    console.print(f"model -> {out}")
+
+
+def _param_names(selector: str) -> list[str]:
+    from mlauvv.framework.registry import registries
+
+    factory = registries().selectors[selector].factory
+    return list(factory._get_param_names()) if hasattr(factory, "_get_param_names") else []
+
+
+def _cv_hits(selector, train, y, k, seed, params) -> list[float]:
+    from sklearn.model_selection import KFold, StratifiedKFold
+
+    from mlauvv.selectors import evaluation as ev
+
+    _, counts = np.unique(y, return_counts=True)
+    if k < 2 or k > len(train):
+        raise ConfigError(f"--cv {k}: need 2 <= K <= {len(train)} training frames")
+    splitter = (StratifiedKFold if counts.min() >= k else KFold)(
+        n_splits=k, shuffle=True, random_state=seed
+    )
+    hits = []
+    for a, b in splitter.split(np.zeros(len(y)), y):
+        sel = ev.fit_selector(selector, train.subset(a), y[a], params=params)
+        hits.append(ev.hit_ratio(ev.predict_selector(sel, train.subset(b)), y[b]))
+    return hits
+
+
+@app.command("select-eval")
+def select_eval_command(
+    table: Path = TABLE_OPT,
+    selectors: str = typer.Option(
+        "mlp,bayes-net", "--selectors", help="Comma-separated selectors."
+    ),
+    splits: str = typer.Option(
+        "0.3,0.5,0.7", "--splits", help="Training shares (comma-separated)."
+    ),
+    val: float = typer.Option(0.3, "--val", help="Held-out share (same flight)."),
+    target: str = typer.Option("class", "--target", help="class (paper) or frame."),
+    seed: int = typer.Option(0, "--seed"),
+    features_table: Path | None = FEAT_TABLE_OPT,
+    flight: str | None = FLIGHT_OPT,
+    val_table: Path | None = typer.Option(
+        None, "--val-table", help="Validate on another flight's table."
+    ),
+    val_features_table: Path | None = typer.Option(None, "--val-features-table"),
+    val_flight: str | None = typer.Option(None, "--val-flight"),
+    spec: str = SPEC_OPT,
+    criteria: str | None = CRIT_OPT,
+    invalid_error: float | None = INVALID_OPT,
+    drop_incomplete: bool = DROP_OPT,
+    json_out: Path | None = typer.Option(None, "--json", help="Also write the report as JSON."),
+) -> None:
+    """The paper's Table 2 (hit ratios) and Table 3 (accumulated errors), with SBS/VBS/closed gap."""
+    from mlauvv.selectors.evaluation import run_protocol
+
+    kw = dict(
+        spec=spec, criteria=criteria, invalid_error=invalid_error, drop_incomplete=drop_incomplete
+    )
+    data = load_data(table, features_table=features_table, flight=flight, **kw)
+    vdata = None
+    if val_table is not None:
+        vdata = load_data(val_table, features_table=val_features_table, flight=val_flight, **kw)
+        if invalid_error is None:
+            # One penalty for both flights, or the same failure would cost differently.
+            from dataclasses import replace
+
+            pen = max(data.criteria.invalid_error_m, vdata.criteria.invalid_error_m)
+            data = data.recost(replace(data.criteria, invalid_error_m=pen))
+            vdata = vdata.recost(replace(vdata.criteria, invalid_error_m=pen))
+    try:
+        split_list = [float(s) for s in splits.split(",") if s.strip()]
+    except ValueError:
+        raise ConfigError(f"--splits {splits!r}: expected numbers like 0.3,0.5,0.7") from None
+    sel_list = [s.strip() for s in selectors.split(",") if s.strip()]
+    rep = run_protocol(
+        data,
+        selectors=sel_list,
+        splits=split_list,
+        val=val,
+        target=target,
+        seed=seed,
+        val_data=vdata,
+    )
+    t2 = Table(
+        title=f"Table 2: hit ratio on {rep.n_val} validation frames ({target} targets)",
+        title_justify="left",
+    )
+    t2.add_column("selector")
+    for s in rep.splits:
+        t2.add_column(f"{100 * s:g} % training", justify="right")
+    for name, row in rep.table2().items():
+        t2.add_row(name, *(_fmt(row[s], pct=True) for s in rep.splits))
+    console.print(t2)
+    top = max(rep.splits)
+    t3 = Table(
+        title=f"Table 3: accumulated error (m) on the validation frames, selectors at {100 * top:g} %",
+        title_justify="left",
+    )
+    t3.add_column("algorithm")
+    t3.add_column("accumulated error (m)", justify="right")
+    t3.add_column("closed gap", justify="right")
+    for p, e in rep.fixed_error.items():
+        t3.add_row(p, _fmt(e), "")
+    for r in rep.at_split(top):
+        t3.add_row(f"adaptive: {r.selector}", _fmt(r.accumulated_error), _fmt(r.closed_gap))
+    console.print(t3)
+    best_fixed = min(rep.fixed_error.values())
+    console.print(
+        f"SBS (chosen on training) {rep.sbs}: {rep.sbs_error:.1f} m; VBS: {rep.vbs_error:.1f} m; "
+        f"best fixed in hindsight: {best_fixed:.1f} m"
+    )
+    for r in rep.at_split(top):
+        if r.selector in sel_list:
+            ratio = r.accumulated_error / rep.sbs_error if rep.sbs_error > 0 else float("nan")
+            verdict = "meets" if ratio <= 0.85 else "misses"
+            console.print(
+                f"{r.selector}: adaptive / single-best = {ratio:.3f} ({verdict} the paper's goal <= 0.85)"
+            )
+    if json_out is not None:
+        doc = {
+            "target": rep.target, "splits": rep.splits, "n_val": rep.n_val, "sbs": rep.sbs,
+            "sbs_error": rep.sbs_error, "vbs_error": rep.vbs_error, "fixed_error": rep.fixed_error,
+            "results": [r.__dict__ for r in rep.results],
+            "class_maps": {str(k): v for k, v in rep.class_maps.items()},
+        }  # fmt: skip
+        Path(json_out).write_text(json.dumps(doc, indent=1, allow_nan=True), encoding="utf-8")
+
+
+@app.command("export-aslib")
+def export_aslib_command(
+    table: Path = typer.Argument(..., help="Performance table CSV."),
+    out_dir: Path = typer.Argument(..., help="Scenario folder to write."),
+    features_table: Path | None = FEAT_TABLE_OPT,
+    flight: str | None = FLIGHT_OPT,
+    spec: str = SPEC_OPT,
+    scenario_id: str = typer.Option("mlauvv", "--id", help="ASlib scenario_id."),
+    folds: int = typer.Option(10, "--folds"),
+    seed: int = typer.Option(0, "--seed"),
+    drop_incomplete: bool = DROP_OPT,
+) -> None:
+    """Write the table and its features as an ASlib scenario (solution_quality)."""
+    from mlauvv.selectors.aslib import export_aslib
+
+    data = load_data(
+        table, features_table=features_table, flight=flight, spec=spec, criteria=None,
+        invalid_error=None, drop_incomplete=drop_incomplete,
+    )  # fmt: skip
+    export_aslib(data, out_dir, scenario_id=scenario_id, folds=folds, seed=seed)
+    console.print(
+        f"ASlib scenario {scenario_id!r}: {len(data)} instances x {len(data.pipelines)} algorithms -> {out_dir}"
+    )

@@ -1,0 +1,227 @@
+"""Selector model files: one versioned JSON document, no pickle, validated on load.
+
+Layout (``format: "mlauvv-selector"``, ``version: 1``)::
+
+    {"format": "mlauvv-selector", "version": 1,
+     "selector": "mlp",                       # registry name in space 'selectors'
+     "params": {...},                         # the estimator's get_params(), JSON scalars only
+     "pipelines": ["average+mlp+ncc", ...],   # the candidates it chooses among
+     "features": {"spec": "stats8", "names": [...]},
+     "target": "class", "class_map": {"building": "..."} | null,
+     "criteria": {"error": 1.0, "time_ms": 0.0, "invalid_error_m": 42.0},
+     "state": {...}}                          # learned arrays as nested lists (see each selector)
+
+Loading reads JSON only (``json.loads`` never runs code), maps ``selector`` through the
+registry (never an import path), rebuilds the selector from plain numbers with shape checks,
+and checks that every pipeline name is registered. Anything else is a :class:`ModelFileError`
+naming the file.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mlauvv.errors import MlauvvError, ModelFileError, PluginError
+from mlauvv.framework.pipeline import PipelineSpec
+from mlauvv.framework.registry import Registries, registries
+
+FORMAT = "mlauvv-selector"
+VERSION = 1
+MAX_BYTES = 64 * 1024 * 1024
+_SCALAR = (str, int, float, bool, type(None))
+
+
+@dataclass
+class SelectorModel:
+    """A fitted selector plus what it needs to run: candidates, features, target, criteria."""
+
+    selector_name: str
+    selector: Any
+    pipelines: list[str]
+    feature_spec: str
+    feature_names: list[str]
+    target: str = "class"
+    class_map: dict[str, str] | None = None
+    criteria: dict[str, Any] = field(default_factory=dict)
+
+    def predict(self, X: np.ndarray) -> np.ndarray:
+        """``(n, d)`` features -> ``(n,)`` pipeline names."""
+        return np.asarray(self.selector.predict(X))
+
+    def choose(self, image: np.ndarray, *, regs: Registries | None = None) -> str:
+        """The pipeline for one frame: features of ``image`` (uint8 gray/BGR) -> selector."""
+        if not hasattr(self, "_extractor"):
+            from mlauvv.plugins.features import make_features
+
+            self._extractor = make_features(self.feature_spec, regs=regs)
+        x = self._extractor.extract(image)
+        return str(self.predict(x[None, :])[0])
+
+
+def _check_scalar_params(params: dict[str, Any], who: str) -> dict[str, Any]:
+    out = {}
+    for k, v in params.items():
+        if isinstance(v, np.generic):
+            v = v.item()
+        if isinstance(v, tuple):
+            v = list(v)
+        if not isinstance(v, _SCALAR) and not (
+            isinstance(v, list) and all(isinstance(x, _SCALAR) for x in v)
+        ):
+            raise ModelFileError(f"{who}: parameter {k}={v!r} cannot be saved (not a JSON scalar)")
+        if isinstance(v, float) and not math.isfinite(v):
+            raise ModelFileError(f"{who}: parameter {k}={v!r} is not finite")
+        out[k] = v
+    return out
+
+
+def model_document(model: SelectorModel) -> dict[str, Any]:
+    """The JSON-able document of ``model`` (see module docstring)."""
+    sel = model.selector
+    params = {k: v for k, v in sel.get_params(deep=False).items()}
+    if isinstance(params.get("random_state"), np.random.Generator):
+        params["random_state"] = None  # the seed it drew is part of the learned state, not config
+    return {
+        "format": FORMAT,
+        "version": VERSION,
+        "selector": model.selector_name,
+        "params": _check_scalar_params(params, f"selector {model.selector_name!r}"),
+        "pipelines": list(model.pipelines),
+        "features": {"spec": model.feature_spec, "names": list(model.feature_names)},
+        "target": model.target,
+        "class_map": dict(model.class_map) if model.class_map is not None else None,
+        "criteria": dict(model.criteria),
+        "state": sel._get_state(),
+    }
+
+
+def save_model(model: SelectorModel, path: str | Path) -> Path:
+    """Write ``model`` to ``path`` as JSON (atomically: a temp file renamed into place)."""
+    path = Path(path)
+    doc = model_document(model)
+    text = json.dumps(doc, indent=1, allow_nan=False)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text, encoding="utf-8")
+    tmp.replace(path)
+    return path
+
+
+def _reject_constant(name: str) -> float:
+    raise ValueError(f"non-finite number {name}")
+
+
+def load_model(
+    path: str | Path, *, regs: Registries | None = None, check_pipelines: bool = True
+) -> SelectorModel:
+    """Read a model file written by :func:`save_model`; :class:`ModelFileError` if it is not one.
+
+    ``check_pipelines`` refuses a model whose pipeline names are not all registered (it would
+    choose pipelines this installation cannot run).
+    """
+    path = Path(path)
+    where = f"model file {path}"
+    try:
+        size = path.stat().st_size
+    except OSError as exc:
+        raise ModelFileError(f"{where}: cannot read: {exc.strerror or exc}", path=path) from exc
+    if size > MAX_BYTES:
+        raise ModelFileError(f"{where}: {size} bytes is too large for a selector model", path=path)
+    raw = path.read_bytes()
+    try:
+        doc = json.loads(raw.decode("utf-8"), parse_constant=_reject_constant)
+    except (UnicodeDecodeError, ValueError) as exc:
+        hint = (
+            " (truncated?)"
+            if raw[:1] == b"{"
+            else " (not a JSON mlauvv model; pickles are never loaded)"
+        )
+        raise ModelFileError(f"{where}: not valid JSON{hint}: {exc}", path=path) from exc
+    if not isinstance(doc, dict) or doc.get("format") != FORMAT:
+        raise ModelFileError(
+            f"{where}: not an mlauvv selector model (format != {FORMAT!r})", path=path
+        )
+    if doc.get("version") != VERSION:
+        raise ModelFileError(
+            f"{where}: unsupported version {doc.get('version')!r} (this mlauvv reads {VERSION})",
+            path=path,
+        )
+    regs = regs or registries()
+    try:
+        return _build(doc, regs, check_pipelines)
+    except ModelFileError as exc:
+        raise ModelFileError(f"{where}: {exc}", path=path) from exc
+    except PluginError as exc:
+        raise ModelFileError(f"{where}: {exc}", path=path) from exc
+    except (MlauvvError, TypeError, ValueError, KeyError, AttributeError) as exc:
+        raise ModelFileError(f"{where}: inconsistent content: {exc}", path=path) from exc
+
+
+def _str_list(v: Any, what: str) -> list[str]:
+    if not isinstance(v, list) or not v or not all(isinstance(x, str) and x for x in v):
+        raise ModelFileError(f"{what} must be a non-empty list of names")
+    return v
+
+
+def _build(doc: dict[str, Any], regs: Registries, check_pipelines: bool) -> SelectorModel:
+    name = doc.get("selector")
+    if not isinstance(name, str):
+        raise ModelFileError("'selector' must be a registry name")
+    factory = regs.selectors[name].factory
+    if not callable(getattr(factory, "_from_state", None)):
+        raise ModelFileError(f"selector {name!r} cannot be loaded from a file")
+    params = doc.get("params")
+    state = doc.get("state")
+    if not isinstance(params, dict) or not isinstance(state, dict):
+        raise ModelFileError("'params' and 'state' must be objects")
+    _check_scalar_params(params, f"selector {name!r}")
+    pipelines = _str_list(doc.get("pipelines"), "'pipelines'")
+    for p in pipelines:
+        spec = PipelineSpec.parse(p)
+        if check_pipelines:
+            try:
+                spec.validate(regs)
+            except PluginError as exc:
+                raise ModelFileError(
+                    f"chooses pipeline {p!r}, which this installation cannot run: {exc}"
+                ) from exc
+    feats = doc.get("features")
+    if not isinstance(feats, dict) or not isinstance(feats.get("spec"), str):
+        raise ModelFileError("'features' must hold 'spec' and 'names'")
+    names = _str_list(feats.get("names"), "'features.names'")
+    target = doc.get("target")
+    if target not in ("class", "frame"):
+        raise ModelFileError(f"'target' must be 'class' or 'frame', got {target!r}")
+    cm = doc.get("class_map")
+    if cm is not None and not (
+        isinstance(cm, dict) and all(isinstance(v, str) and v in pipelines for v in cm.values())
+    ):
+        raise ModelFileError("'class_map' must map classes to the model's pipelines")
+    crit = doc.get("criteria", {})
+    if not isinstance(crit, dict):
+        raise ModelFileError("'criteria' must be an object")
+    selector = factory._from_state(params, state)
+    classes = [str(c) for c in selector.classes_]
+    stray = sorted(set(classes) - set(pipelines))
+    if stray:
+        raise ModelFileError(f"selector classes {stray} are not among the model's pipelines")
+    if selector.n_features_in_ != len(names):
+        raise ModelFileError(
+            f"selector expects {selector.n_features_in_} features but the file names {len(names)}"
+        )
+    return SelectorModel(
+        selector_name=name,
+        selector=selector,
+        pipelines=pipelines,
+        feature_spec=feats["spec"],
+        feature_names=names,
+        target=target,
+        class_map=cm,
+        criteria=crit,
+    )
