@@ -32,6 +32,8 @@ COMMAND_MODULES: tuple[str, ...] = (
     "mlauvv.cli.plugins_cmd",
     "mlauvv.cli.lut_cmd",
     "mlauvv.cli.flight_cmd",
+    "mlauvv.cli.evaluate_cmd",
+    "mlauvv.cli.select_cmd",
 )
 
 EXIT_ERROR = 2

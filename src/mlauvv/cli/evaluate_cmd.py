@@ -1,0 +1,148 @@
+"""``mlauvv evaluate``: Rice's performance mapping of a flight, printed as the paper's Table 1."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import typer
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+from rich.table import Table
+
+from mlauvv.cli import app, console, err_console
+from mlauvv.errors import ConfigError
+from mlauvv.framework.evaluate import DEFAULT_PRIOR_OFFSET_M, evaluate_flight
+from mlauvv.framework.flightsource import parse_flight_source
+from mlauvv.framework.localize import DEFAULT_WINDOW_M
+from mlauvv.framework.performance import ClassSummary, PerformanceTable, class_summary
+from mlauvv.framework.pipeline import expand_pipelines
+
+
+def _cell(value: float, n_invalid: int, best: bool) -> str:
+    text = "-" if math.isnan(value) else f"{value:,.1f}"
+    if n_invalid:
+        text += f" [dim]({n_invalid} inv)[/]"
+    return f"[bold green]{text}[/]" if best else text
+
+
+def table1(
+    summary: ClassSummary, title: str = "Accumulated error (m) per land-cover class"
+) -> Table:
+    """The paper's Table 1 (accumulated error per class), then mean error and runtime."""
+    t = Table(title=title, title_justify="left")
+    for name in ("Id", "Filter", "Edge", "Matcher"):
+        t.add_column(name)
+    for c in summary.classes:
+        t.add_column(f"{c or '(none)'}\n{summary.frames_per_class[c]} fr", justify="right")
+    for name in ("mean err (m)", "median (m)", "runtime (ms)", "invalid"):
+        t.add_column(name, justify="right")
+    best = summary.best_per_class()
+    best_mean = min(
+        summary.pipelines,
+        key=lambda p: math.inf if math.isnan(summary.mean_error[p]) else summary.mean_error[p],
+    )
+    for i, p in enumerate(summary.pipelines, start=1):
+        parts = p.split("+")
+        cells = [
+            _cell(summary.accumulated[p][c], summary.invalid[p][c], best[c] == p)
+            for c in summary.classes
+        ]
+        mean = summary.mean_error[p]
+        t.add_row(
+            str(i),
+            *parts,
+            *cells,
+            _cell(mean, 0, p == best_mean),
+            "-" if math.isnan(summary.median_error[p]) else f"{summary.median_error[p]:.2f}",
+            "-" if math.isnan(summary.mean_runtime_ms[p]) else f"{summary.mean_runtime_ms[p]:.2f}",
+            str(summary.n_invalid[p]),
+        )
+    return t
+
+
+def print_table1(table: PerformanceTable) -> None:
+    summary = class_summary(table)
+    console.print(table1(summary))
+    best = summary.best_per_class()
+    for c in summary.classes:
+        console.print(f"best for [bold]{c or '(unlabelled)'}[/]: {best[c]}")
+    console.print(
+        "[dim]Accumulated error sums valid fixes only; '(n inv)' counts frames without a fix. "
+        "Best: fewest invalid, then least accumulated error.[/]"
+    )
+
+
+def _frame_positions(n: int, limit: int | None, stride: int) -> list[int] | None:
+    if stride < 1:
+        raise ConfigError(f"--stride must be >= 1, got {stride}")
+    if limit is not None and limit < 1:
+        raise ConfigError(f"--limit must be >= 1, got {limit}")
+    if limit is None and stride == 1:
+        return None
+    picked = list(range(0, n, stride))
+    return picked[:limit] if limit is not None else picked
+
+
+@app.command("evaluate")
+def evaluate_command(
+    flight: str = typer.Argument(
+        ..., help="Flight folder, or synthetic:SEED[:PRESET[:N_FRAMES]] for the synthetic world."
+    ),
+    pipelines: list[str] = typer.Option(
+        ["paper"],
+        "--pipelines",
+        "-p",
+        help="Pipelines or presets (paper, classical, paper-phase), repeatable or comma-separated.",
+    ),
+    out: Path = typer.Option(None, "--out", "-o", help="Write the PerformanceTable here (CSV)."),
+    scheduler: str = typer.Option(
+        None, "--scheduler", help="Run on an existing Dask cluster: tcp://HOST:PORT."
+    ),
+    workers: int = typer.Option(
+        None, "--workers", "-w", help="Local worker processes (default: one per core; 1: none)."
+    ),
+    prior_offset: float = typer.Option(
+        DEFAULT_PRIOR_OFFSET_M, "--prior-offset", help="Prior = truth + offset up to M metres."
+    ),
+    seed: int = typer.Option(0, "--seed", help="Seed of the prior offsets."),
+    window: float = typer.Option(
+        DEFAULT_WINDOW_M, "--window", help="Side of the search window around the prior (m)."
+    ),
+    limit: int = typer.Option(None, "--limit", help="Evaluate at most N frames."),
+    stride: int = typer.Option(1, "--stride", help="Evaluate every K-th frame."),
+    batch_size: int = typer.Option(None, "--batch-size", help="Frames per task."),
+) -> None:
+    """Run every pipeline on every frame of a labelled flight and print the paper's Table 1."""
+    source = parse_flight_source(flight)
+    specs = expand_pipelines(pipelines)
+    fl = source.open()
+    positions = _frame_positions(len(fl), limit, stride)
+    total = len(fl) if positions is None else len(positions)
+    err_console.print(
+        f"evaluating {len(specs)} pipelines on {total} frames of {fl.name}"
+        + (f" on {scheduler}" if scheduler else "")
+    )
+    columns = (
+        TextColumn("{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeRemainingColumn(),
+    )
+    with Progress(*columns, console=err_console, transient=True) as bar:
+        task = bar.add_task("frames", total=total)
+        table = evaluate_flight(
+            source,
+            specs,
+            prior_offset_m=prior_offset,
+            seed=seed,
+            window_m=window,
+            frames=positions,
+            scheduler=scheduler,
+            n_workers=workers,
+            batch_size=batch_size,
+            progress=lambda done, _total: bar.update(task, completed=done),
+        )
+    print_table1(table)
+    if out is not None:
+        path = table.save_csv(out)
+        console.print(f"wrote {len(table)} rows to {path}")
