@@ -1,0 +1,175 @@
+"""Fly a flight: the navigator plus bookkeeping for the papers' Table 3 and the trajectory plot.
+
+Only ``(N, 2)`` float arrays and per-frame scalars are kept (about 100 bytes a frame), so a
+10,000-frame flight stays in a few MB while its images stream through the navigator.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import Counter
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mlauvv.errors import DataError
+from mlauvv.framework.metrics import ErrorStats
+from mlauvv.framework.navigator import Fault, Navigator, Step
+from mlauvv.framework.registry import registries
+from mlauvv.framework.types import Flight, Measurement
+
+
+@dataclass
+class FlightLog:
+    """What a run keeps per frame (positions in map metres; NaN where there is none)."""
+
+    truth: list[np.ndarray] = field(default_factory=list)
+    estimate: list[np.ndarray] = field(default_factory=list)
+    fix: list[np.ndarray] = field(default_factory=list)
+    vo: list[np.ndarray] = field(default_factory=list)
+    sigma: list[float] = field(default_factory=list)
+    pipelines: list[str] = field(default_factory=list)
+    stage_ms: Counter = field(default_factory=Counter)
+    faults: list[Fault] = field(default_factory=list)
+    invalid_reasons: Counter = field(default_factory=Counter)
+    vo_measurements: list[Measurement | None] = field(default_factory=list)
+    fixes: list[Measurement] = field(default_factory=list)
+    wall_s: float = 0.0
+    start: np.ndarray | None = None
+
+    def add(self, step: Step) -> None:
+        nan2 = np.full(2, np.nan)
+        self.truth.append(step.truth if step.truth is not None else nan2)
+        self.estimate.append(step.estimate)
+        self.fix.append(step.fix.position if step.fix.valid else nan2)
+        if not step.fix.valid:
+            self.invalid_reasons[step.fix.reason.split(":")[0]] += 1
+        prev = self.vo[-1] if self.vo else step.estimate
+        d = step.vo.position if (step.vo is not None and step.vo.valid) else np.zeros(2)
+        # VO alone: dead reckoning from the start; a frame VO could not match adds nothing.
+        self.vo.append(prev + d if self.vo else step.estimate.copy())
+        self.sigma.append(float(np.sqrt(max(np.trace(step.covariance), 0.0) / 2)))
+        self.pipelines.append(step.choice.pipeline)
+        self.stage_ms.update(step.stage_ms)
+        self.faults.extend(step.faults)
+        # Measurements are small; keep them for the in-memory q = 1 re-fusion.
+        self.vo_measurements.append(_strip(step.vo))
+        self.fixes.append(_strip(step.fix))
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        return {
+            k: np.asarray(getattr(self, k), dtype=float)
+            for k in ("truth", "estimate", "fix", "vo", "sigma")
+        }
+
+
+def _strip(m: Measurement | None) -> Measurement | None:
+    if m is None or not m.extras:
+        return m
+    return m.with_(extras={})
+
+
+def refuse(
+    log: FlightLog, *, fuser: str, params: dict[str, Any], seed: int, init_sigma_m: float
+) -> np.ndarray:
+    """Re-run fusion over the logged measurements with other fuser parameters (open loop).
+
+    The windows of the fixes were set by the filter that flew; this only changes how the same
+    measurements are fused, as ``mlauvv replay`` does from a file.
+    """
+    if log.start is None or not log.fixes:
+        raise DataError("re-fusion: the run has no frames")
+    f = registries().fusers.create(fuser, **params)
+    f.initialize(log.start, np.eye(2) * init_sigma_m**2, rng=np.random.default_rng(seed))
+    out = []
+    for vo, fix in zip(log.vo_measurements, log.fixes, strict=True):
+        out.append(f.step(vo, fix).mean)
+    return np.asarray(out)
+
+
+@dataclass
+class TableRow:
+    method: str
+    stats: ErrorStats
+
+
+def navigation_table(log: FlightLog, extra: dict[str, np.ndarray]) -> list[TableRow]:
+    """Rows of Table 3: VO alone, CV alone, then each fused trajectory in ``extra``."""
+    a = log.arrays()
+    rows = [
+        TableRow("VO alone", ErrorStats.of(a["vo"], a["truth"])),
+        TableRow("CV alone", ErrorStats.of(a["fix"], a["truth"])),
+    ]
+    rows += [TableRow(name, ErrorStats.of(est, a["truth"])) for name, est in extra.items()]
+    return rows
+
+
+def fly_flight(
+    navigator: Navigator,
+    flight: Flight,
+    *,
+    seed: int = 0,
+    on_step: Callable[[Step], None] | None = None,
+) -> FlightLog:
+    """Run ``navigator`` over ``flight`` and keep the log."""
+    if len(flight) == 0:
+        raise DataError(f"flight {flight.name!r} has no frames")
+    log = FlightLog()
+    t0 = time.perf_counter()
+    for step in navigator.run(flight, rng=np.random.default_rng(seed)):
+        if log.start is None:
+            log.start = np.asarray(navigator.start_, float)
+        log.add(step)
+        if on_step is not None:
+            on_step(step)
+    log.wall_s = time.perf_counter() - t0
+    return log
+
+
+def plot_trajectory(log: FlightLog, path: str | Path, *, title: str = "", extra=None) -> Path:
+    """PNG of truth, VO alone, CV fixes and the fused estimate with its 2-sigma band."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    a = log.arrays()
+    fig, (ax, ax2) = plt.subplots(1, 2, figsize=(13, 6), gridspec_kw={"width_ratios": [1.3, 1]})
+    ax.plot(*a["truth"].T, "k-", lw=2, label="truth (GPS)")
+    ax.plot(*a["vo"].T, "-", color="tab:orange", lw=1, label="VO alone")
+    ax.plot(*a["fix"].T, ".", color="tab:green", ms=3, label="CV fixes")
+    ax.plot(*a["estimate"].T, "-", color="tab:blue", lw=1.5, label="fused estimate")
+    for name, est in (extra or {}).items():
+        ax.plot(*np.asarray(est).T, "--", lw=1, label=name)
+    # 2-sigma circles at a few frames show the filter's own uncertainty.
+    for i in np.linspace(0, len(a["estimate"]) - 1, min(25, len(a["estimate"]))).astype(int):
+        circ = plt.Circle(a["estimate"][i], 2 * a["sigma"][i], color="tab:blue", alpha=0.12)
+        ax.add_patch(circ)
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("easting (m)")
+    ax.set_ylabel("northing (m)")
+    ax.legend(loc="best", fontsize=8)
+    ax.set_title(title or "trajectory")
+    t = np.arange(len(a["truth"]))
+    for key, lab, col in (
+        ("vo", "VO alone", "tab:orange"),
+        ("fix", "CV", "tab:green"),
+        ("estimate", "fused", "tab:blue"),
+    ):
+        err = np.linalg.norm(a[key] - a["truth"], axis=1)
+        ax2.plot(t, err, ".-" if key == "fix" else "-", color=col, ms=2, lw=1, label=lab)
+    ax2.plot(t, 2 * a["sigma"], ":", color="tab:blue", lw=1, label="fused 2-sigma")
+    ax2.set_xlabel("frame")
+    ax2.set_ylabel("position error (m)")
+    ax2.set_yscale("symlog", linthresh=1.0)
+    ax2.legend(fontsize=8)
+    ax2.grid(alpha=0.3)
+    fig.tight_layout()
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(p, dpi=110)
+    plt.close(fig)
+    return p

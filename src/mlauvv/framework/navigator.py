@@ -1,0 +1,302 @@
+"""The per-frame adaptive navigation loop.
+
+For every frame: visual odometry from the previous frame -> filter prediction -> features ->
+selector picks a pipeline -> absolute fix in a window around the prediction -> gate by
+confidence -> filter update -> estimate. A plugin that raises, or returns an invalid
+measurement, is contained: the frame goes on with what is valid and the fault is recorded.
+Frames stream through: the loop holds the previous frame only, so memory stays flat.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Iterable, Iterator
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+
+from mlauvv.errors import ConfigError, DataError
+from mlauvv.framework.pipeline import Pipeline
+from mlauvv.framework.registry import Registries, registries
+from mlauvv.framework.types import Flight, Frame, Measurement, ReferenceMap
+
+
+@dataclass(frozen=True)
+class Choice:
+    """A selector's decision for one frame."""
+
+    pipeline: str
+    features: np.ndarray | None = None
+    feature_names: tuple[str, ...] = ()
+    probabilities: dict[str, float] = field(default_factory=dict)
+    runtime_ms: float = 0.0
+
+
+class PipelineChooser(Protocol):
+    """Picks a pipeline for a frame (a trained selector, or a fixed pipeline)."""
+
+    def choose(self, frame: Frame) -> Choice: ...
+
+    @property
+    def candidates(self) -> list[str]: ...
+
+
+class FixedChooser:
+    """Always the same pipeline; computes no features."""
+
+    def __init__(self, pipeline: str):
+        self.pipeline = pipeline
+
+    @property
+    def candidates(self) -> list[str]:
+        return [self.pipeline]
+
+    def choose(self, frame: Frame) -> Choice:
+        return Choice(self.pipeline)
+
+
+class SelectorChooser:
+    """A fitted selector (scikit-learn estimator over feature vectors) and its feature extractor."""
+
+    def __init__(self, selector: Any, features: Any):
+        self.selector = selector
+        self.features = features
+
+    @property
+    def candidates(self) -> list[str]:
+        return [str(c) for c in self.selector.classes_]
+
+    def choose(self, frame: Frame) -> Choice:
+        t0 = time.perf_counter()
+        x = np.asarray(self.features.extract(frame.gray), dtype=float)
+        proba_fn = getattr(self.selector, "predict_proba", None)
+        if proba_fn is not None:
+            p = np.asarray(proba_fn(x[None, :]))[0]
+            classes = self.candidates
+            pick = classes[int(np.argmax(p))]
+            probs = {c: float(v) for c, v in zip(classes, p, strict=True)}
+        else:
+            pick, probs = str(self.selector.predict(x[None, :])[0]), {}
+        return Choice(
+            pick,
+            x,
+            tuple(getattr(self.features, "feature_names", ())),
+            probs,
+            (time.perf_counter() - t0) * 1e3,
+        )
+
+
+@dataclass(frozen=True)
+class Fault:
+    """A contained plugin failure."""
+
+    frame: int
+    stage: str
+    plugin: str
+    error: str
+
+
+@dataclass
+class Step:
+    """Everything the navigator knows after one frame (what the recorder logs)."""
+
+    frame: int
+    name: str
+    timestamp: float
+    truth: np.ndarray | None
+    choice: Choice
+    fix: Measurement
+    vo: Measurement | None
+    prediction: np.ndarray
+    estimate: np.ndarray
+    covariance: np.ndarray
+    ess: float
+    fusion_status: str
+    stage_ms: dict[str, float]
+    faults: list[Fault]
+    image: np.ndarray | None = None
+
+
+@dataclass
+class NavigatorConfig:
+    """Parameters of the loop itself (the plugins carry their own)."""
+
+    window_m: float | None = None
+    """Side of the square search window around the prediction (m); None: the pipeline default."""
+    min_confidence: float = 0.0
+    """Fixes whose confidence is below this are gated out (logged, not fused)."""
+    init_sigma_m: float = 5.0
+    """Standard deviation of the initial position prior around the last known fix (paper: N(0, 5))."""
+    keep_images: bool = False
+
+    def __post_init__(self) -> None:
+        if self.window_m is not None and not (np.isfinite(self.window_m) and self.window_m > 0):
+            raise ConfigError(f"navigator: window_m must be positive, got {self.window_m}")
+        if not np.isfinite(self.init_sigma_m) or self.init_sigma_m <= 0:
+            raise ConfigError("navigator: init_sigma_m must be positive")
+
+
+class Navigator:
+    """Runs the adaptive loop over a flight.
+
+    ``fuser`` is a fusers-space object (``initialize(mean, cov, rng=)``, ``predict(displacement)``,
+    ``update(fix) -> status``, ``estimate() -> FusionEstimate``); ``vo`` a vo-space estimator.
+    The fuser sees exactly ``predict(vo)``, ``update(fix)`` per frame (``update`` only at the
+    first), with gated fixes passed as invalid, so that replaying the logged measurements through
+    ``fuser.step`` reproduces the estimates.
+    """
+
+    def __init__(
+        self,
+        *,
+        chooser: PipelineChooser,
+        vo: Any,
+        fuser: Any,
+        config: NavigatorConfig | None = None,
+        regs: Registries | None = None,
+        pipeline_params: dict[str, dict[str, Any]] | None = None,
+    ):
+        self.chooser = chooser
+        self.vo = vo
+        self.fuser = fuser
+        self.config = config or NavigatorConfig()
+        self.regs = regs or registries()
+        self.pipeline_params = pipeline_params
+        self._pipelines: dict[str, Pipeline] = {}
+        for name in chooser.candidates:  # fail before flying, not at frame 500
+            Pipeline.from_spec(name, self.regs, pipeline_params)
+
+    def pipeline(self, name: str) -> Pipeline:
+        if name not in self._pipelines:
+            self._pipelines[name] = Pipeline.from_spec(name, self.regs, self.pipeline_params)
+        return self._pipelines[name]
+
+    def run(
+        self,
+        flight: Flight | Iterable[Frame],
+        *,
+        reference: ReferenceMap | None = None,
+        start: np.ndarray | None = None,
+        rng: np.random.Generator | None = None,
+        on_step: Callable[[Step], None] | None = None,
+    ) -> Iterator[Step]:
+        """Yield one :class:`Step` per frame.
+
+        ``start`` (the last known position when GNSS was lost) defaults to the first frame's
+        truth; ``rng`` drives the fuser (default: seed 0, so runs are reproducible).
+        """
+        rng = rng if rng is not None else np.random.default_rng(0)
+        ref = reference if reference is not None else getattr(flight, "reference", None)
+        if ref is None:
+            raise DataError("navigator: the flight has no reference map to match against")
+        prev: Frame | None = None
+        n = 0
+        for frame in flight:
+            faults: list[Fault] = []
+            stage: dict[str, float] = {}
+            vo_meas: Measurement | None = None
+            if prev is None:
+                mean0 = self._start(frame, start)
+                self.start_ = mean0
+                self.fuser.initialize(mean0, np.eye(2) * self.config.init_sigma_m**2, rng=rng)
+            else:
+                vo_meas = self._contain(
+                    faults, frame, "vo", self._vo_name, stage, self.vo.estimate, prev, frame
+                )
+                if vo_meas is None:
+                    vo_meas = Measurement.invalid(
+                        "vo plugin raised", source=self._vo_name, kind="displacement"
+                    )
+                self._timed(stage, "predict", self.fuser.predict, vo_meas)
+            prediction = np.asarray(self.fuser.estimate().mean, dtype=float)
+            choice = self._contain(
+                faults, frame, "select", "selector", stage, self.chooser.choose, frame
+            )
+            if choice is None:
+                choice = Choice(self.chooser.candidates[0])
+                faults[-1] = Fault(
+                    frame.index,
+                    "select",
+                    "selector",
+                    faults[-1].error + f"; fell back to {choice.pipeline}",
+                )
+            fix = self._fix(frame, ref, prediction, choice.pipeline, faults, stage)
+            status = self._timed(stage, "update", self.fuser.update, fix)
+            est = self.fuser.estimate()
+            step = Step(
+                frame=frame.index,
+                name=frame.name,
+                timestamp=frame.timestamp,
+                truth=None if frame.position is None else np.asarray(frame.position, float),
+                choice=choice,
+                fix=fix,
+                vo=vo_meas,
+                prediction=prediction,
+                estimate=np.asarray(est.mean, float),
+                covariance=np.asarray(est.covariance, float),
+                ess=float(est.ess),
+                fusion_status=str(status),
+                stage_ms=stage,
+                faults=faults,
+                image=frame.image if self.config.keep_images else None,
+            )
+            if on_step is not None:
+                on_step(step)
+            yield step
+            prev = frame
+            n += 1
+        if n == 0:
+            raise DataError("navigator: the flight has no frames")
+
+    @property
+    def _vo_name(self) -> str:
+        return getattr(self.vo, "name", "") or type(self.vo).__name__
+
+    def _start(self, frame: Frame, start: np.ndarray | None) -> np.ndarray:
+        if start is not None:
+            s = np.asarray(start, float).reshape(2)
+        elif frame.position is not None:
+            s = np.asarray(frame.position, float)
+        else:
+            raise DataError(
+                f"navigator: frame {frame.index} ({frame.name}) has no position to start from; pass start="
+            )
+        if not np.isfinite(s).all():
+            raise DataError(f"navigator: start position {s.tolist()} is not finite")
+        return s
+
+    def _fix(self, frame, ref, prediction, name, faults, stage) -> Measurement:
+        def locate():
+            return self.pipeline(name).locate(
+                frame, ref, prior=prediction, window_m=self.config.window_m
+            )
+
+        fix = self._contain(faults, frame, "fix", name, stage, locate)
+        if fix is None:
+            return Measurement.invalid(f"pipeline {name} raised: {faults[-1].error}", source=name)
+        if (
+            fix.valid
+            and np.isfinite(fix.confidence)
+            and fix.confidence < self.config.min_confidence
+        ):
+            return fix.with_(
+                valid=False,
+                reason=f"gated: confidence {fix.confidence:.3g} < {self.config.min_confidence:.3g}",
+            )
+        return fix
+
+    @staticmethod
+    def _timed(stage: dict[str, float], key: str, fn, *args):
+        t0 = time.perf_counter()
+        try:
+            return fn(*args)
+        finally:
+            stage[key] = stage.get(key, 0.0) + (time.perf_counter() - t0) * 1e3
+
+    def _contain(self, faults, frame, key, plugin, stage, fn, *args):
+        try:
+            return self._timed(stage, key, fn, *args)
+        except Exception as exc:  # a faulty plugin must not end the flight; it is logged instead
+            faults.append(Fault(frame.index, key, str(plugin), f"{type(exc).__name__}: {exc}"))
+            return None

@@ -1,0 +1,149 @@
+"""Every MCAP topic of an mlauvv run, with its schema, in one place.
+
+Protobuf topics use Foxglove's well-known schemas (``foxglove-schemas-protobuf``) so that
+Foxglove shows images and positions without configuration; the others are JSON with a JSON
+Schema. Log time of every message is the frame's time (``timestamp`` seconds -> ns), never the
+wall clock. Positions in JSON are map metres in the flight's CRS; ``PoseInFrame`` positions are
+metres in the local frame ``LOCAL_FRAME`` (x east, y north, origin ``flight.local_origin`` of the
+run metadata).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from typing import Any
+
+from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
+from foxglove_schemas_protobuf.LocationFix_pb2 import LocationFix
+from foxglove_schemas_protobuf.PoseInFrame_pb2 import PoseInFrame
+
+RUN_FORMAT = "mlauvv-run"
+RUN_VERSION = 1
+METADATA_NAME = "mlauvv"
+"""Name of the MCAP metadata record that marks a file as an mlauvv run."""
+LOCAL_FRAME = "local_enu"
+
+_VEC2 = {"type": "array", "items": {"type": "number"}, "minItems": 2, "maxItems": 2}
+_VEC2_OR_NULL = {"anyOf": [_VEC2, {"type": "null"}]}
+_COV = {"anyOf": [{"type": "array", "items": _VEC2, "minItems": 2, "maxItems": 2}, {"type": "null"}]}
+
+_MEASUREMENT = {
+    "type": "object",
+    "properties": {
+        "frame": {"type": "integer"},
+        "kind": {"enum": ["absolute", "displacement"]},
+        "source": {"type": "string"},
+        "valid": {"type": "boolean"},
+        "reason": {"type": "string"},
+        "position": _VEC2_OR_NULL,
+        "covariance": _COV,
+        "confidence": {"type": ["number", "null"]},
+        "runtime_ms": {"type": ["number", "null"]},
+        "fused": {"type": "boolean", "description": "handed to the fuser as is (not gated)"},
+        "extras": {"type": "object"},
+    },
+    "required": ["frame", "kind", "source", "valid", "reason", "position", "fused"],
+}
+
+
+@dataclass(frozen=True)
+class JsonTopic:
+    topic: str
+    schema_name: str
+    schema: dict[str, Any]
+    description: str
+
+    @property
+    def schema_bytes(self) -> bytes:
+        return json.dumps({"title": self.schema_name, **self.schema}, sort_keys=True).encode()
+
+
+@dataclass(frozen=True)
+class ProtoTopic:
+    topic: str
+    message_type: type
+    description: str
+
+
+IMAGE = ProtoTopic("/camera/image", CompressedImage, "decimated camera frame (JPEG)")
+TRUTH_FIX = ProtoTopic("/truth/location", LocationFix, "ground truth, WGS84 (UTM flights)")
+ESTIMATE_FIX = ProtoTopic("/estimate/location", LocationFix, "fused estimate, WGS84")
+TRUTH_POSE = ProtoTopic("/truth/pose", PoseInFrame, "ground truth in the local metric frame")
+ESTIMATE_POSE = ProtoTopic("/estimate/pose", PoseInFrame, "fused estimate, local metric frame")
+
+FRAME = JsonTopic(
+    "/frame",
+    "mlauvv.Frame",
+    {
+        "type": "object",
+        "properties": {
+            "frame": {"type": "integer"},
+            "name": {"type": "string"},
+            "timestamp": {"type": "number"},
+            "altitude": {"type": ["number", "null"]},
+            "heading": {"type": ["number", "null"]},
+            "label": {"type": ["string", "null"]},
+            "truth": _VEC2_OR_NULL,
+        },
+        "required": ["frame", "timestamp", "truth"],
+    },
+    "per-frame record: index, name, time, priors, truth (map metres)",
+)
+DECISION = JsonTopic(
+    "/selector/decision",
+    "mlauvv.Decision",
+    {
+        "type": "object",
+        "properties": {
+            "frame": {"type": "integer"},
+            "pipeline": {"type": "string"},
+            "features": {"type": "object", "additionalProperties": {"type": "number"}},
+            "probabilities": {"type": "object", "additionalProperties": {"type": "number"}},
+            "runtime_ms": {"type": ["number", "null"]},
+        },
+        "required": ["frame", "pipeline"],
+    },
+    "the selector's pipeline choice with its features and class probabilities",
+)
+FIX = JsonTopic("/measurement/fix", "mlauvv.Measurement", _MEASUREMENT, "absolute CV fix")
+VO = JsonTopic("/measurement/vo", "mlauvv.Measurement", _MEASUREMENT, "VO displacement")
+FUSION = JsonTopic(
+    "/fusion/state",
+    "mlauvv.FusionState",
+    {
+        "type": "object",
+        "properties": {
+            "frame": {"type": "integer"},
+            "mean": _VEC2,
+            "covariance": _COV,
+            "ess": {"type": ["number", "null"]},
+            "n_particles": {"type": "integer"},
+            "status": {"type": "string"},
+            "resampled": {"type": "boolean"},
+            "ellipse95": {"type": "array", "items": {"type": "number"}},
+            "particles": {"type": "array", "items": _VEC2},
+        },
+        "required": ["frame", "mean", "covariance", "status"],
+    },
+    "the fuser's belief after the frame: mean, covariance, ESS, optional particle subsample",
+)
+FAULT = JsonTopic(
+    "/navigator/fault",
+    "mlauvv.Fault",
+    {
+        "type": "object",
+        "properties": {
+            "frame": {"type": "integer"},
+            "stage": {"type": "string"},
+            "plugin": {"type": "string"},
+            "error": {"type": "string"},
+        },
+        "required": ["frame", "stage", "error"],
+    },
+    "a plugin that raised, contained by the navigator",
+)
+
+JSON_TOPICS: tuple[JsonTopic, ...] = (FRAME, DECISION, FIX, VO, FUSION, FAULT)
+PROTO_TOPICS: tuple[ProtoTopic, ...] = (IMAGE, TRUTH_FIX, ESTIMATE_FIX, TRUTH_POSE, ESTIMATE_POSE)
+ALL_TOPICS: dict[str, JsonTopic | ProtoTopic] = {t.topic: t for t in JSON_TOPICS + PROTO_TOPICS}
