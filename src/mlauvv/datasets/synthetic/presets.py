@@ -24,7 +24,7 @@ class SyntheticConfig:
     world: WorldConfig = field(default_factory=WorldConfig)
     trajectory: Trajectory = field(
         default_factory=lambda: Trajectory(
-            ((325.0, 425.0), (675.0, 425.0), (675.0, 575.0), (325.0, 575.0), (325.0, 740.0))
+            ((325.0, 425.0), (675.0, 425.0), (675.0, 575.0), (325.0, 575.0), (325.0, 760.0))
         )
     )
     n_frames: int = 1443
