@@ -1,0 +1,137 @@
+"""OpenCV's semi-global block matching as a landing distance source, for comparison.
+
+Same contract and the same plane/Ed stage as :class:`~mlauvv.plugins.landing.stereo.ZnccStereo`;
+only the disparities differ: a dense SGBM map over the box, sampled on a regular grid.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import cv2
+import numpy as np
+
+from mlauvv.errors import ConfigError
+from mlauvv.framework.base import Algorithm
+from mlauvv.plugins.landing.geometry import StereoRig
+from mlauvv.plugins.landing.stereo import (
+    Box,
+    StereoEstimate,
+    StereoMatches,
+    check_box,
+    check_pair,
+    distance_from_matches,
+)
+
+
+class SgbmStereo(Algorithm):
+    """cv2.StereoSGBM disparities in the box -> RANSAC plane -> Ed (baseline for ZNCC)."""
+
+    def __init__(
+        self,
+        *,
+        num_disparities: int = 16,
+        min_disparity: int = 0,
+        block_size: int = 7,
+        uniqueness: int = 10,
+        sample_step: int = 4,
+        ransac_iterations: int = 64,
+        ransac_threshold_px: float = 0.5,
+        min_inliers: int = 6,
+        seed: int = 0,
+    ) -> None:
+        self.num_disparities = num_disparities
+        self.min_disparity = min_disparity
+        self.block_size = block_size
+        self.uniqueness = uniqueness
+        self.sample_step = sample_step
+        self.ransac_iterations = ransac_iterations
+        self.ransac_threshold_px = ransac_threshold_px
+        self.min_inliers = min_inliers
+        self.seed = seed
+
+    def disparity_range(self, disparity_prior: float | None) -> tuple[int, int]:
+        """``(lo, n)``: first disparity and SGBM's count (a multiple of 16)."""
+        n = 16 * max(1, math.ceil(self.num_disparities / 16))
+        lo = int(self.min_disparity) if disparity_prior is None else round(disparity_prior - n / 2)
+        return lo, n
+
+    def disparity_map(
+        self, left: np.ndarray, right: np.ndarray, box: Box, *, disparity_prior: float | None = None
+    ) -> np.ndarray:
+        """Float32 (h, w) disparities of the pixels of ``box``; NaN where SGBM found none."""
+        if not (isinstance(self.block_size, int) and self.block_size >= 3 and self.block_size % 2):
+            raise ConfigError(
+                f"landing 'sgbm': block_size must be an odd integer >= 3, got {self.block_size!r}"
+            )
+        lg, rg = check_pair(left, right)
+        lo, n = self.disparity_range(disparity_prior)
+        x, y, w, h = box
+        pad = self.block_size
+        # Crop a band: SGBM needs lo + n columns left of a pixel to search all disparities.
+        c0 = max(0, x - max(lo + n, 0) - pad)
+        c1 = min(lg.shape[1], x + w + pad + max(-lo, 0))
+        r0, r1 = max(0, y - pad), min(lg.shape[0], y + h + pad)
+        bs = self.block_size
+        sgbm = cv2.StereoSGBM_create(
+            minDisparity=lo,
+            numDisparities=n,
+            blockSize=bs,
+            P1=8 * bs * bs,
+            P2=32 * bs * bs,
+            uniquenessRatio=int(self.uniqueness),
+            disp12MaxDiff=1,
+            mode=cv2.STEREO_SGBM_MODE_SGBM,
+        )
+        disp = sgbm.compute(
+            np.ascontiguousarray(lg[r0:r1, c0:c1]), np.ascontiguousarray(rg[r0:r1, c0:c1])
+        )
+        d = disp.astype(np.float32) / 16.0
+        d[disp < lo * 16] = np.nan  # SGBM marks failures with minDisparity - 1
+        return d[y - r0 : y - r0 + h, x - c0 : x - c0 + w]
+
+    def estimate(
+        self,
+        left: np.ndarray,
+        right: np.ndarray,
+        *,
+        rig: StereoRig,
+        box: Box | None = None,
+        attitude: tuple[float, float, float] = (0.0, 0.0, 0.0),
+        disparity_prior: float | None = None,
+    ) -> StereoEstimate:
+        """Distance to ``box`` like ZNCC's ``estimate`` (same inputs, same invalid reasons)."""
+        t0 = time.perf_counter()
+        lg, rg = check_pair(left, right)
+        hh, ww = lg.shape
+        box, inside = check_box((0, 0, ww, hh) if box is None else box, lg.shape)
+        src = f"landing {self.name or 'sgbm'}"
+        if not inside:
+            return StereoEstimate(
+                False, f"landing box {box} leaves the {ww}x{hh} image", source=src
+            )
+        d = self.disparity_map(lg, rg, box, disparity_prior=disparity_prior)
+        step = max(1, int(self.sample_step))
+        sub = d[::step, ::step]
+        rows, cols = np.nonzero(np.isfinite(sub))
+        vals = sub[rows, cols].astype(float)
+        uv = np.column_stack([box[0] + cols * step, box[1] + rows * step]).astype(float)
+        # Flat regions give no texture to match: count pixels with gradient as "keypoints".
+        patch = lg[box[1] : box[1] + box[3], box[0] : box[0] + box[2]]
+        textured = int((cv2.Laplacian(patch, cv2.CV_16S)[::step, ::step] != 0).sum())
+        pos = vals > 0
+        m = StereoMatches(uv[pos], vals[pos], np.ones(int(pos.sum())), textured, int((~pos).sum()))
+        timings = {"matching": (time.perf_counter() - t0) * 1e3}
+        return distance_from_matches(
+            m,
+            rig=rig,
+            box=box,
+            attitude=attitude,
+            timings=timings,
+            source=src,
+            rng=np.random.default_rng(self.seed),
+            iterations=self.ransac_iterations,
+            threshold_px=self.ransac_threshold_px,
+            min_inliers=self.min_inliers,
+        )

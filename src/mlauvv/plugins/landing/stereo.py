@@ -1,0 +1,442 @@
+"""Stereo distance to the landing area (the third paper's distance module).
+
+FAST keypoints on the left image; ZNCC matching along the epipolar line (the same row of the
+rectified right image, optionally a few rows either side) within a disparity window of
+``num_disparities`` (the paper's 16-pixel box by default); parabolic sub-pixel refinement; a
+left-right consistency check; ``Z = f B / d``; RANSAC on a disparity plane to reject outliers;
+``Ed = mean(Z_i)`` over the inliers inside the landing box; horizontal displacement from the
+distance and the attitude angle ``alpha`` (``horizontal = Ed sin(alpha)``).
+
+ZNCC is vectorised: right-image window sums come from box filters, and each keypoint's patch is
+correlated with all its candidates in one ``einsum``; there is no per-pixel Python loop.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+
+from mlauvv.errors import ConfigError, InputError
+from mlauvv.framework.base import Algorithm
+from mlauvv.framework.types import Measurement, as_gray
+from mlauvv.plugins.landing.geometry import (
+    StereoRig,
+    attitude_matrix,
+    horizontal_displacement,
+    pixel_rays,
+)
+from mlauvv.plugins.landing.plane import PlaneFit, plane_slope_deg, ransac_plane
+
+Box = tuple[int, int, int, int]
+"""A box ``(x, y, w, h)`` in pixels: left column, top row, width, height."""
+
+
+def check_pair(left: np.ndarray, right: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Gray uint8 views of a stereo pair; :class:`InputError` when the sizes differ."""
+    lg = as_gray(left, name="stereo left image")
+    rg = as_gray(right, name="stereo right image")
+    if lg.shape != rg.shape:
+        raise InputError(
+            f"stereo pair: left image is {lg.shape[1]}x{lg.shape[0]} but right image is "
+            f"{rg.shape[1]}x{rg.shape[0]}; a rectified pair has one size"
+        )
+    return lg, rg
+
+
+def check_box(box, shape: tuple[int, int]) -> tuple[Box, bool]:
+    """``(box as ints, inside)``; :class:`InputError` for a malformed or empty box."""
+    try:
+        x, y, w, h = (float(v) for v in box)
+    except (TypeError, ValueError):
+        raise InputError(f"landing box must be (x, y, w, h), got {box!r}") from None
+    if not all(math.isfinite(v) for v in (x, y, w, h)) or w < 1 or h < 1:
+        raise InputError(f"landing box must be finite with w, h >= 1, got {box!r}")
+    b = (round(x), round(y), round(w), round(h))
+    inside = b[0] >= 0 and b[1] >= 0 and b[0] + b[2] <= shape[1] and b[1] + b[3] <= shape[0]
+    return b, inside
+
+
+@dataclass(frozen=True, eq=False)
+class StereoMatches:
+    """Sparse matches: ``uv`` float64 (n, 2) left pixels, ``disparity`` float64 (n,) sub-pixel,
+    ``score`` float64 (n,) ZNCC peak; ``n_keypoints`` detected before matching."""
+
+    uv: np.ndarray
+    disparity: np.ndarray
+    score: np.ndarray
+    n_keypoints: int
+    n_rejected_nonpositive: int = 0
+    keypoints: np.ndarray | None = None
+    """All detected keypoints, int (m, 2) (x, y), matched or not (None for dense sources)."""
+
+
+@dataclass(frozen=True, eq=False)
+class StereoEstimate:
+    """Distance to the landing box. Lengths in metres, angles in degrees.
+
+    ``ed_m`` is the paper's Ed (mean depth Z of the inlier disparities); ``range_m`` the
+    Euclidean distance to the box centre on the fitted plane; ``height_m`` and
+    ``horizontal_m`` follow from ``range_m`` and ``alpha_deg``; ``offset_m`` (d_east, d_north).
+    Invalid estimates carry NaNs and a ``reason``.
+    """
+
+    valid: bool
+    reason: str
+    ed_m: float = math.nan
+    range_m: float = math.nan
+    height_m: float = math.nan
+    horizontal_m: float = math.nan
+    alpha_deg: float = math.nan
+    offset_m: tuple[float, float] = (math.nan, math.nan)
+    slope_deg: float = math.nan
+    plane: PlaneFit | None = None
+    matches: StereoMatches | None = None
+    n_inliers: int = 0
+    timings_ms: dict[str, float] = field(default_factory=dict)
+    source: str = ""
+
+    def to_measurement(self) -> Measurement:
+        """As a horizontal ``displacement`` measurement (east, north) towards the target."""
+        if not self.valid:
+            return Measurement.invalid(self.reason, source=self.source)
+        return Measurement(
+            position=np.array(self.offset_m, dtype=float),
+            covariance=None,
+            confidence=float(self.n_inliers) / max(1, self.matches.n_keypoints),
+            valid=True,
+            reason="",
+            source=self.source,
+            runtime_ms=float(sum(self.timings_ms.values())),
+            kind="displacement",
+            extras={"range_m": self.range_m, "height_m": self.height_m, "ed_m": self.ed_m},
+        )
+
+
+def detect_fast(
+    gray: np.ndarray, region: Box, *, threshold: int, max_points: int, border: int
+) -> np.ndarray:
+    """FAST-9 corners inside ``region`` and ``border`` px from the image edge: int (n, 2) (x, y),
+    strongest first, at most ``max_points``."""
+    h, w = gray.shape
+    x0, y0 = max(region[0], border), max(region[1], border)
+    x1, y1 = min(region[0] + region[2], w - border), min(region[1] + region[3], h - border)
+    if x1 <= x0 or y1 <= y0:
+        return np.zeros((0, 2), int)
+    fast = cv2.FastFeatureDetector_create(threshold=int(threshold), nonmaxSuppression=True)
+    kps = fast.detect(np.ascontiguousarray(gray[y0:y1, x0:x1]), None)
+    if not kps:
+        return np.zeros((0, 2), int)
+    pts = np.array([k.pt for k in kps], dtype=float)
+    resp = np.array([k.response for k in kps])
+    order = np.argsort(-resp, kind="stable")[:max_points]
+    return np.rint(pts[order]).astype(int) + np.array([x0, y0])
+
+
+class _WindowStats:
+    """Per-pixel window sums of an image for ZNCC: ``mean`` and ``norm`` = sqrt(sum (x-mean)^2)."""
+
+    def __init__(self, img: np.ndarray, window: int):
+        f = img.astype(np.float32)
+        n = window * window
+        s = cv2.boxFilter(f, -1, (window, window), normalize=False, borderType=cv2.BORDER_CONSTANT)
+        s2 = cv2.boxFilter(
+            f * f, -1, (window, window), normalize=False, borderType=cv2.BORDER_CONSTANT
+        )
+        self.f = f
+        self.mean = s / n
+        self.norm = np.sqrt(np.maximum(s2 - s * s / n, 0.0))
+        self.windows = np.lib.stride_tricks.sliding_window_view(f, (window, window))
+        self.half = window // 2
+
+
+def _zncc_scores(
+    ref: _WindowStats, other: _WindowStats, xs: np.ndarray, ys: np.ndarray, dx: np.ndarray, dy
+) -> np.ndarray:
+    """ZNCC of ``ref`` patches at (xs, ys) (n,) with ``other`` patches at (xs + dx, ys + dy),
+    ``dx`` int (n, D), ``dy`` an int or int (n,). Float32 (n, D); -2 where a candidate window
+    leaves the image."""
+    h, w = ref.f.shape
+    half = ref.half
+    lp = ref.windows[ys - half, xs - half].reshape(len(xs), -1)
+    l0 = lp - ref.mean[ys, xs][:, None]
+    lnorm = ref.norm[ys, xs]
+    cx = xs[:, None] + dx
+    cy = np.broadcast_to(np.asarray(ys + dy)[:, None], cx.shape)
+    ok = (cx >= half) & (cx < w - half) & (cy >= half) & (cy < h - half)
+    cxc = np.clip(cx, half, w - half - 1)
+    cyc = np.clip(cy, half, h - half - 1)
+    rp = other.windows[cyc - half, cxc - half].reshape(len(xs), dx.shape[1], -1)
+    # sum(l0 * (r - mean_r)) = sum(l0 * r) since l0 sums to zero.
+    num = np.einsum("nk,ndk->nd", l0, rp, optimize=False)
+    den = lnorm[:, None] * other.norm[cyc, cxc]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        score = np.where((den > 1e-6) & ok, num / den, -2.0)
+    return score.astype(np.float32)
+
+
+class ZnccStereo(Algorithm):
+    """FAST + ZNCC epipolar matching, sub-pixel, left-right check, RANSAC plane, Ed = mean Z."""
+
+    def __init__(
+        self,
+        *,
+        num_disparities: int = 16,
+        min_disparity: int = 0,
+        window: int = 11,
+        row_tolerance: int = 0,
+        fast_threshold: int = 12,
+        max_keypoints: int = 500,
+        min_score: float = 0.7,
+        min_patch_std: float = 2.0,
+        lr_tolerance: float = 1.0,
+        ransac_iterations: int = 64,
+        ransac_threshold_px: float = 0.5,
+        min_inliers: int = 6,
+        seed: int = 0,
+    ) -> None:
+        self.num_disparities = num_disparities
+        self.min_disparity = min_disparity
+        self.window = window
+        self.row_tolerance = row_tolerance
+        self.fast_threshold = fast_threshold
+        self.max_keypoints = max_keypoints
+        self.min_score = min_score
+        self.min_patch_std = min_patch_std
+        self.lr_tolerance = lr_tolerance
+        self.ransac_iterations = ransac_iterations
+        self.ransac_threshold_px = ransac_threshold_px
+        self.min_inliers = min_inliers
+        self.seed = seed
+
+    def _check_params(self) -> None:
+        if not (isinstance(self.window, int) and self.window >= 3 and self.window % 2 == 1):
+            raise ConfigError(
+                f"landing 'zncc': window must be an odd integer >= 3, got {self.window!r}"
+            )
+        if not (isinstance(self.num_disparities, int) and self.num_disparities >= 3):
+            raise ConfigError(
+                f"landing 'zncc': num_disparities must be an integer >= 3, got {self.num_disparities!r}"
+            )
+        if self.row_tolerance < 0 or self.max_keypoints < 1 or self.min_inliers < 3:
+            raise ConfigError(
+                "landing 'zncc': row_tolerance >= 0, max_keypoints >= 1, min_inliers >= 3"
+            )
+
+    def disparity_range(self, disparity_prior: float | None) -> tuple[int, int]:
+        """``(lo, hi)``: the integer disparities searched, ``hi - lo = num_disparities - 1``."""
+        if disparity_prior is None:
+            lo = int(self.min_disparity)
+        else:
+            if not math.isfinite(disparity_prior):
+                raise InputError(
+                    f"landing 'zncc': disparity prior must be finite, got {disparity_prior!r}"
+                )
+            lo = round(disparity_prior - self.num_disparities / 2)
+        return lo, lo + self.num_disparities - 1
+
+    def match(
+        self,
+        left: np.ndarray,
+        right: np.ndarray,
+        region: Box | None = None,
+        *,
+        disparity_prior: float | None = None,
+        timings: dict[str, float] | None = None,
+    ) -> StereoMatches:
+        """Sparse matches of FAST keypoints of ``region`` (default: the whole left image)."""
+        self._check_params()
+        t0 = time.perf_counter()
+        lg, rg = check_pair(left, right)
+        h, w = lg.shape
+        lo, hi = self.disparity_range(disparity_prior)
+        ls, rs = _WindowStats(lg, self.window), _WindowStats(rg, self.window)
+        t1 = time.perf_counter()
+        half = self.window // 2
+        border = half + self.row_tolerance
+        pts = detect_fast(
+            lg,
+            region or (0, 0, w, h),
+            threshold=self.fast_threshold,
+            max_points=self.max_keypoints,
+            border=border,
+        )
+        n_kp = len(pts)
+        empty = StereoMatches(np.zeros((0, 2)), np.zeros(0), np.zeros(0), n_kp, keypoints=pts)
+        if n_kp == 0:
+            self._time(timings, t0, t1)
+            return empty
+        xs, ys = pts[:, 0], pts[:, 1]
+        textured = ls.norm[ys, xs] / self.window >= self.min_patch_std
+        xs, ys = xs[textured], ys[textured]
+        # Candidates lo-1 .. hi+1: the outer two only serve the parabola of an edge peak.
+        ds = np.arange(lo - 1, hi + 2)
+        dx = -np.broadcast_to(ds, (len(xs), len(ds)))
+        best = np.full((len(xs), len(ds)), -2.0, np.float32)
+        best_dy = np.zeros(len(xs), int)
+        for dy in range(-self.row_tolerance, self.row_tolerance + 1):
+            sc = _zncc_scores(ls, rs, xs, ys, dx, dy)
+            better = sc.max(axis=1) > best.max(axis=1)
+            best[better] = sc[better]
+            best_dy[better] = dy
+        k = np.argmax(best[:, 1:-1], axis=1) + 1
+        rows = np.arange(len(xs))
+        c0 = best[rows, k].astype(float)
+        cm, cp = best[rows, k - 1].astype(float), best[rows, k + 1].astype(float)
+        interior = (cm > -2) & (cp > -2) & (c0 >= cm) & (c0 >= cp)
+        denom = cm - 2 * c0 + cp
+        with np.errstate(divide="ignore", invalid="ignore"):
+            delta = np.where(denom < -1e-9, 0.5 * (cm - cp) / denom, 0.0)
+        disp = ds[k] + np.clip(delta, -0.5, 0.5)
+        good = interior & (c0 >= self.min_score)
+        # Left-right check: the right patch must pick (nearly) the same disparity back.
+        xr = xs - ds[k]
+        inside = (xr >= half) & (xr < w - half)
+        good &= inside
+        xr_c = np.clip(xr, half, w - half - 1)
+        yr = np.clip(ys + best_dy, half, h - half - 1)
+        back = _zncc_scores(
+            rs, ls, xr_c, yr, np.broadcast_to(ds[1:-1], (len(xs), len(ds) - 2)), -best_dy
+        )
+        d_back = ds[1:-1][np.argmax(back, axis=1)]
+        good &= np.abs(d_back - ds[k]) <= self.lr_tolerance
+        nonpos = good & (disp <= 0)
+        good &= disp > 0
+        self._time(timings, t0, t1)
+        return StereoMatches(
+            uv=np.column_stack([xs[good], ys[good]]).astype(float),
+            disparity=disp[good].astype(float),
+            score=c0[good],
+            n_keypoints=n_kp,
+            n_rejected_nonpositive=int(nonpos.sum()),
+            keypoints=pts,
+        )
+
+    @staticmethod
+    def _time(timings: dict[str, float] | None, t0: float, t1: float) -> None:
+        if timings is not None:
+            timings["preprocess"] = (t1 - t0) * 1e3
+            timings["matching"] = (time.perf_counter() - t1) * 1e3
+
+    def estimate(
+        self,
+        left: np.ndarray,
+        right: np.ndarray,
+        *,
+        rig: StereoRig,
+        box: Box | None = None,
+        attitude: tuple[float, float, float] = (0.0, 0.0, 0.0),
+        disparity_prior: float | None = None,
+    ) -> StereoEstimate:
+        """Distance to ``box`` (default: the whole image) from a rectified pair.
+
+        ``left``/``right`` uint8 (H, W) or BGR of one size; ``attitude`` (roll, pitch, yaw) deg
+        of the left camera (from the IMU). A box leaving the image, no texture, no positive
+        disparity or too few plane inliers give an invalid estimate with the reason.
+        """
+        lg, rg = check_pair(left, right)
+        h, w = lg.shape
+        if box is None:
+            box = (0, 0, w, h)
+        box, inside = check_box(box, lg.shape)
+        src = f"landing {self.name or 'zncc'}"
+        if not inside:
+            return StereoEstimate(False, f"landing box {box} leaves the {w}x{h} image", source=src)
+        timings: dict[str, float] = {}
+        m = self.match(lg, rg, box, disparity_prior=disparity_prior, timings=timings)
+        return distance_from_matches(
+            m,
+            rig=rig,
+            box=box,
+            attitude=attitude,
+            timings=timings,
+            source=src,
+            rng=np.random.default_rng(self.seed),
+            iterations=self.ransac_iterations,
+            threshold_px=self.ransac_threshold_px,
+            min_inliers=self.min_inliers,
+        )
+
+
+def distance_from_matches(
+    m: StereoMatches,
+    *,
+    rig: StereoRig,
+    box: Box,
+    attitude: tuple[float, float, float],
+    timings: dict[str, float],
+    source: str,
+    rng: np.random.Generator,
+    iterations: int,
+    threshold_px: float,
+    min_inliers: int,
+) -> StereoEstimate:
+    """RANSAC plane, Ed and the paper's trigonometry, shared by every disparity source."""
+    if m.n_keypoints == 0:
+        return StereoEstimate(
+            False,
+            "no texture: no keypoints in the landing box",
+            matches=m,
+            timings_ms=timings,
+            source=source,
+        )
+    if len(m.disparity) == 0:
+        why = (
+            f"no positive disparities ({m.n_rejected_nonpositive} matches had d <= 0)"
+            if m.n_rejected_nonpositive
+            else f"no reliable match among {m.n_keypoints} keypoints"
+        )
+        return StereoEstimate(False, why, matches=m, timings_ms=timings, source=source)
+    t2 = time.perf_counter()
+    fit = ransac_plane(m.uv, m.disparity, rng, iterations=iterations, threshold_px=threshold_px)
+    t3 = time.perf_counter()
+    timings["ransac"] = (t3 - t2) * 1e3
+    if fit is None or int(fit.inliers.sum()) < min_inliers:
+        n_in = 0 if fit is None else int(fit.inliers.sum())
+        return StereoEstimate(
+            False,
+            f"too few plane inliers ({n_in} < {min_inliers})",
+            matches=m,
+            n_inliers=n_in,
+            timings_ms=timings,
+            source=source,
+        )
+    z = rig.fb / m.disparity[fit.inliers]
+    ed = float(np.mean(z))
+    cam = rig.camera
+    uc, vc = box[0] + (box[2] - 1) / 2.0, box[1] + (box[3] - 1) / 2.0
+    d_c = fit.disparity_at(uc, vc)
+    r_wc = attitude_matrix(*attitude)
+    if not d_c > 0:
+        timings["refinement"] = (time.perf_counter() - t3) * 1e3
+        return StereoEstimate(
+            False,
+            f"plane disparity at the box centre is {d_c:.3f} <= 0",
+            matches=m,
+            timings_ms=timings,
+            source=source,
+        )
+    ray = pixel_rays(uc, vc, cam.fx, cam.fy, cam.cx, cam.cy)
+    rng_m = rig.fb / d_c * float(np.linalg.norm(ray))
+    height, horizontal, offset = horizontal_displacement(rng_m, ray, r_wc)
+    slope = plane_slope_deg(fit.coef, rig, r_wc)
+    timings["refinement"] = (time.perf_counter() - t3) * 1e3
+    return StereoEstimate(
+        valid=True,
+        reason="",
+        ed_m=ed,
+        range_m=float(rng_m),
+        height_m=float(height),
+        horizontal_m=float(horizontal),
+        alpha_deg=math.degrees(math.atan2(horizontal, height)),
+        offset_m=(float(offset[0]), float(offset[1])),
+        slope_deg=slope,
+        plane=fit,
+        matches=m,
+        n_inliers=int(fit.inliers.sum()),
+        timings_ms=timings,
+        source=source,
+    )
