@@ -173,6 +173,7 @@ BUILTIN_PLUGIN_MODULES: tuple[str, ...] = (
     "mlauvv.plugins.matchers",
     "mlauvv.plugins.fusion",
     "mlauvv.plugins.vo",
+    "mlauvv.plugins.landing",
     "mlauvv.plugins.features",
     "mlauvv.selectors.plugin",
 )

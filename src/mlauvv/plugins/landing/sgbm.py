@@ -28,6 +28,8 @@ from mlauvv.plugins.landing.stereo import (
 class SgbmStereo(Algorithm):
     """cv2.StereoSGBM disparities in the box -> RANSAC plane -> Ed (baseline for ZNCC)."""
 
+    name = "sgbm"
+
     def __init__(
         self,
         *,
