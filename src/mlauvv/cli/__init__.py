@@ -34,6 +34,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "mlauvv.cli.flight_cmd",
     "mlauvv.cli.evaluate_cmd",
     "mlauvv.cli.select_cmd",
+    "mlauvv.cli.fly_cmd",
 )
 
 EXIT_ERROR = 2

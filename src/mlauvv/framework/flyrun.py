@@ -17,7 +17,7 @@ import numpy as np
 
 from mlauvv.errors import DataError
 from mlauvv.framework.metrics import ErrorStats
-from mlauvv.framework.navigator import Fault, Navigator, Step
+from mlauvv.framework.navigator import Fault, Navigator, NavigatorConfig, Step
 from mlauvv.framework.registry import registries
 from mlauvv.framework.types import Flight, Measurement
 
@@ -173,3 +173,126 @@ def plot_trajectory(log: FlightLog, path: str | Path, *, title: str = "", extra=
     fig.savefig(p, dpi=110)
     plt.close(fig)
     return p
+
+
+@dataclass
+class FlyConfig:
+    """What ``mlauvv fly`` runs: the plugins, the filter's parameters and the seed."""
+
+    vo: str = "orb"
+    fuser: str = "nextpf"
+    q: float = 2.57
+    particles: int = 1000
+    seed: int = 0
+    navigator: NavigatorConfig = field(default_factory=NavigatorConfig)
+    compare_q: float | None = 1.0
+    """Also re-fuse the same measurements at this q (the papers' q = 1 row); None skips it."""
+
+    def fuser_params(self, q: float | None = None) -> dict[str, Any]:
+        """``q`` and ``n_particles`` for the fuser, keeping those its ``__init__`` takes."""
+        import inspect
+
+        factory = registries().fusers[self.fuser].factory
+        target = factory.__init__ if inspect.isclass(factory) else factory
+        accepted = inspect.signature(target).parameters
+        params = {"q": self.q if q is None else q, "n_particles": self.particles}
+        return {k: v for k, v in params.items() if k in accepted}
+
+
+@dataclass
+class FlyResult:
+    """A flown flight: its log, Table 3 rows and timing."""
+
+    log: FlightLog
+    rows: list[TableRow]
+    trajectories: dict[str, np.ndarray]
+    frames_per_s: float
+    frame_rate_hz: float | None
+    stage_ms_per_frame: dict[str, float]
+
+    @property
+    def realtime_factor(self) -> float | None:
+        """How many times faster than the camera (None when the flight has no frame rate)."""
+        if not self.frame_rate_hz:
+            return None
+        return self.frames_per_s / self.frame_rate_hz
+
+
+def frame_rate(flight: Flight) -> float | None:
+    """The camera rate from the frames' timestamps (median interval), if they have any."""
+    n = len(flight)
+    if n < 2:
+        return None
+    t = np.array([flight.records[i].timestamp for i in range(min(n, 200))], dtype=float)
+    dt = np.diff(t)
+    dt = dt[np.isfinite(dt) & (dt > 0)]
+    return float(1.0 / np.median(dt)) if dt.size else None
+
+
+def run_fly(
+    flight: Flight,
+    chooser: Any,
+    config: FlyConfig,
+    *,
+    on_frame: Callable[[Any, Step], None] | None = None,
+    progress: Callable[[int], None] | None = None,
+) -> FlyResult:
+    """Fly ``flight`` with ``chooser`` picking a pipeline per frame; fuse with ``config``.
+
+    ``on_frame(frame, step)`` is called once per frame (the recorder); ``progress(i)`` after it.
+    """
+    regs = registries()
+    nav = Navigator(
+        chooser=chooser,
+        vo=regs.vo.create(config.vo),
+        fuser=regs.fusers.create(config.fuser, **config.fuser_params()),
+        config=config.navigator,
+        regs=regs,
+    )
+    current: list[Any] = [None]
+
+    def frames():
+        for f in flight:
+            current[0] = f
+            yield f
+
+    def hook(step: Step) -> None:
+        if on_frame is not None:
+            on_frame(current[0], step)
+        if progress is not None:
+            progress(step.frame)
+
+    log = FlightLog()
+    t0 = time.perf_counter()
+    for step in nav.run(
+        frames(), reference=flight.reference, rng=np.random.default_rng(config.seed)
+    ):
+        if log.start is None:
+            log.start = np.asarray(nav.start_, float)
+        log.add(step)
+        hook(step)
+    log.wall_s = time.perf_counter() - t0
+    n = len(log.truth)
+    if n == 0:
+        raise DataError(f"flight {flight.name!r} has no frames")
+    label = f"{config.fuser} q={config.q:g}" if config.fuser == "nextpf" else config.fuser
+    trajectories = {label: np.asarray(log.estimate, float)}
+    if config.compare_q is not None and config.fuser == "nextpf" and config.compare_q != config.q:
+        trajectories = {
+            f"nextpf q={config.compare_q:g} (re-fused)": refuse(
+                log,
+                fuser="nextpf",
+                params=config.fuser_params(config.compare_q),
+                seed=config.seed,
+                init_sigma_m=config.navigator.init_sigma_m,
+            ),
+            **trajectories,
+        }
+    return FlyResult(
+        log=log,
+        rows=navigation_table(log, trajectories),
+        trajectories=trajectories,
+        frames_per_s=n / log.wall_s if log.wall_s > 0 else float("inf"),
+        frame_rate_hz=frame_rate(flight),
+        stage_ms_per_frame={k: v / n for k, v in sorted(log.stage_ms.items())},
+    )

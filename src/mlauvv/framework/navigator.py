@@ -57,14 +57,30 @@ class FixedChooser:
 
 
 class SelectorChooser:
-    """A fitted selector (scikit-learn estimator over feature vectors) and its feature extractor."""
+    """A fitted selector over feature vectors and its feature extractor.
 
-    def __init__(self, selector: Any, features: Any):
+    ``selector`` is a scikit-learn classifier whose classes are pipeline names;
+    ``features`` has ``extract(gray) -> (d,)`` and ``feature_names``. :meth:`from_model` builds
+    one from a loaded model file (:func:`mlauvv.selectors.persistence.load_model`).
+    """
+
+    def __init__(self, selector: Any, features: Any, candidates: list[str] | None = None):
         self.selector = selector
         self.features = features
+        self._candidates = candidates
+
+    @classmethod
+    def from_model(cls, model: Any, *, regs: Registries | None = None) -> SelectorChooser:
+        from mlauvv.plugins.features import make_features
+
+        return cls(
+            model.selector, make_features(model.feature_spec, regs=regs), list(model.pipelines)
+        )
 
     @property
     def candidates(self) -> list[str]:
+        if self._candidates is not None:
+            return list(self._candidates)
         return [str(c) for c in self.selector.classes_]
 
     def choose(self, frame: Frame) -> Choice:
@@ -73,7 +89,7 @@ class SelectorChooser:
         proba_fn = getattr(self.selector, "predict_proba", None)
         if proba_fn is not None:
             p = np.asarray(proba_fn(x[None, :]))[0]
-            classes = self.candidates
+            classes = [str(c) for c in self.selector.classes_]
             pick = classes[int(np.argmax(p))]
             probs = {c: float(v) for c, v in zip(classes, p, strict=True)}
         else:
@@ -116,6 +132,8 @@ class Step:
     stage_ms: dict[str, float]
     faults: list[Fault]
     image: np.ndarray | None = None
+    vo_raw: Measurement | None = None
+    """The VO plugin's own output when ``vo`` is a coasting substitute for it (else None)."""
 
 
 @dataclass
@@ -129,12 +147,21 @@ class NavigatorConfig:
     init_sigma_m: float = 5.0
     """Standard deviation of the initial position prior around the last known fix (paper: N(0, 5))."""
     keep_images: bool = False
+    coast_frames: int = 5
+    """When VO fails, predict with the last valid displacement for at most this many frames
+    (a constant-velocity model); its covariance grows with every coasted frame."""
+    coast_sigma_m: float = 1.0
+    """Standard deviation (m per axis) added per coasted frame, compounding."""
 
     def __post_init__(self) -> None:
         if self.window_m is not None and not (np.isfinite(self.window_m) and self.window_m > 0):
             raise ConfigError(f"navigator: window_m must be positive, got {self.window_m}")
         if not np.isfinite(self.init_sigma_m) or self.init_sigma_m <= 0:
             raise ConfigError("navigator: init_sigma_m must be positive")
+        if int(self.coast_frames) != self.coast_frames or self.coast_frames < 0:
+            raise ConfigError("navigator: coast_frames must be an integer >= 0")
+        if not np.isfinite(self.coast_sigma_m) or self.coast_sigma_m < 0:
+            raise ConfigError("navigator: coast_sigma_m must be >= 0")
 
 
 class Navigator:
@@ -191,11 +218,14 @@ class Navigator:
         if ref is None:
             raise DataError("navigator: the flight has no reference map to match against")
         prev: Frame | None = None
+        last_vo: Measurement | None = None
+        coasted = 0
         n = 0
         for frame in flight:
             faults: list[Fault] = []
             stage: dict[str, float] = {}
             vo_meas: Measurement | None = None
+            vo_raw: Measurement | None = None
             if prev is None:
                 mean0 = self._start(frame, start)
                 self.start_ = mean0
@@ -206,8 +236,15 @@ class Navigator:
                 )
                 if vo_meas is None:
                     vo_meas = Measurement.invalid(
-                        "vo plugin raised", source=self._vo_name, kind="displacement"
+                        f"vo plugin raised: {faults[-1].error}",
+                        source=self._vo_name,
+                        kind="displacement",
                     )
+                if vo_meas.valid:
+                    last_vo, coasted = vo_meas, 0
+                elif last_vo is not None and coasted < self.config.coast_frames:
+                    coasted += 1
+                    vo_raw, vo_meas = vo_meas, self._coast(last_vo, coasted, vo_meas.reason)
                 self._timed(stage, "predict", self.fuser.predict, vo_meas)
             prediction = np.asarray(self.fuser.estimate().mean, dtype=float)
             choice = self._contain(
@@ -240,6 +277,7 @@ class Navigator:
                 stage_ms=stage,
                 faults=faults,
                 image=frame.image if self.config.keep_images else None,
+                vo_raw=vo_raw,
             )
             if on_step is not None:
                 on_step(step)
@@ -248,6 +286,21 @@ class Navigator:
             n += 1
         if n == 0:
             raise DataError("navigator: the flight has no frames")
+
+    def _coast(self, last: Measurement, k: int, why: str) -> Measurement:
+        """The last valid displacement again, less certain with every coasted frame ``k``."""
+        base = last.covariance if last.covariance is not None else np.zeros((2, 2))
+        grow = (k * self.config.coast_sigma_m) ** 2
+        return Measurement(
+            position=last.position,
+            covariance=base * (1 + k) + np.eye(2) * grow,
+            confidence=float("nan"),
+            valid=True,
+            reason=f"coasting {k}: last valid displacement reused ({why})",
+            source=f"{last.source}:coast",
+            runtime_ms=0.0,
+            kind="displacement",
+        )
 
     @property
     def _vo_name(self) -> str:

@@ -1,0 +1,177 @@
+"""``mlauvv fly``: navigate a flight, print the papers' Table 3, plot, and log the run to MCAP."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import typer
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+from rich.table import Table
+
+from mlauvv.cli import app, console
+from mlauvv.errors import ConfigError
+from mlauvv.framework.flightsource import parse_flight_source
+from mlauvv.framework.flyrun import FlyConfig, FlyResult, plot_trajectory, run_fly
+from mlauvv.framework.navigator import FixedChooser, NavigatorConfig, SelectorChooser
+from mlauvv.framework.registry import registries
+from mlauvv.framework.types import Flight
+
+DEFAULT_PIPELINE = "none+canny+ncc"
+
+
+def make_chooser(selector: str | None, table: Path | None = None) -> Any:
+    """``selector`` is a model file, ``single-best`` (needs ``table``), or a pipeline spec."""
+    regs = registries()
+    if selector is None:
+        selector = DEFAULT_PIPELINE
+    if selector == "single-best":
+        if table is None:
+            raise ConfigError(
+                "--selector single-best needs --table TABLE (a performance table of a training "
+                "flight, from 'mlauvv evaluate'): the single best is chosen on training data"
+            )
+        from mlauvv.framework.performance import PerformanceTable
+        from mlauvv.selectors.evaluation import single_best
+        from mlauvv.selectors.targets import SelectionData
+
+        data = SelectionData.from_table(PerformanceTable.load_csv(table))
+        return FixedChooser(single_best(data))
+    if "+" in selector and not Path(selector).exists():
+        return FixedChooser(selector)
+    path = Path(selector)
+    if not path.exists():
+        raise ConfigError(
+            f"--selector {selector!r}: not a model file, 'single-best' or a pipeline spec "
+            f"such as {DEFAULT_PIPELINE!r} (registered selectors are trained with 'mlauvv train')"
+        )
+    from mlauvv.selectors.persistence import load_model
+
+    return SelectorChooser.from_model(load_model(path, regs=regs), regs=regs)
+
+
+def table3(result: FlyResult, title: str) -> Table:
+    """Table 3 of the NExt-PF paper for one flight: error statistics per estimator."""
+    t = Table(title=title, title_justify="left")
+    for name in ("estimator", "mean (m)", "median (m)", "max (m)", "RMSE (m)", "frames"):
+        t.add_column(name, justify="left" if name == "estimator" else "right")
+    for row in result.rows:
+        s = row.stats
+
+        def f(v: float) -> str:
+            return "-" if math.isnan(v) else f"{v:.2f}"
+
+        t.add_row(row.method, f(s.mean), f(s.median), f(s.max), f(s.rmse), f"{s.count}")
+    return t
+
+
+def print_result(result: FlyResult, flight: Flight) -> None:
+    console.print(table3(result, f"Position error, {flight.name} ({len(result.log.truth)} frames)"))
+    by = {r.method: r.stats.mean for r in result.rows}
+    fused = result.rows[-1]
+    for ref in ("VO alone", "CV alone"):
+        if by.get(ref) and not math.isnan(by[ref]) and not math.isnan(fused.stats.mean):
+            console.print(
+                f"{fused.method} / {ref}: {fused.stats.mean / by[ref]:.2f} "
+                f"[dim](papers: {'0.42' if ref == 'VO alone' else '0.64'})[/]"
+            )
+    stages = ", ".join(f"{k} {v:.2f}" for k, v in result.stage_ms_per_frame.items())
+    rt = result.realtime_factor
+    rate = f"; camera {result.frame_rate_hz:.1f} Hz, real-time factor {rt:.1f}" if rt else ""
+    console.print(f"{result.frames_per_s:.1f} frames/s{rate}; ms per frame: {stages}")
+    log = result.log
+    if log.invalid_reasons:
+        top = ", ".join(f"{k} ({v})" for k, v in log.invalid_reasons.most_common(4))
+        console.print(
+            f"[dim]frames without a CV fix: {sum(log.invalid_reasons.values())}: {top}[/]"
+        )
+    if log.faults:
+        console.print(
+            f"[yellow]{len(log.faults)} contained plugin faults[/], first: frame "
+            f"{log.faults[0].frame} {log.faults[0].stage} {log.faults[0].plugin}: "
+            f"{log.faults[0].error}"
+        )
+
+
+def fly_and_report(
+    flight: Flight,
+    chooser: Any,
+    config: FlyConfig,
+    *,
+    out: Path | None,
+    plot: Path | None,
+    show_progress: bool = True,
+) -> FlyResult:
+    """Fly with a progress bar, record to ``out`` when given, print Table 3, plot."""
+    writer = None
+    if out is not None:
+        from mlauvv.framework.recording import RunWriter, run_metadata
+
+        writer = RunWriter(out, metadata=run_metadata(flight, chooser, config))
+    with Progress(
+        TextColumn("flying"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeRemainingColumn(),
+        console=console,
+        disable=not show_progress,
+        transient=True,
+    ) as bar:
+        task = bar.add_task("fly", total=len(flight))
+        try:
+            result = run_fly(
+                flight,
+                chooser,
+                config,
+                on_frame=(lambda frame, step: writer.write_step(frame, step)) if writer else None,
+                progress=lambda _i: bar.advance(task),
+            )
+        finally:
+            if writer is not None:
+                writer.close()
+    print_result(result, flight)
+    if plot is not None:
+        plot_trajectory(result.log, plot, title=flight.name, extra=None)
+        console.print(f"trajectory plot: {plot}")
+    if out is not None:
+        console.print(f"run log: {out}")
+    return result
+
+
+@app.command("fly")
+def fly(
+    flight: str = typer.Argument(
+        ..., help="Flight folder (or its flight.toml), or synthetic:SEED[:PRESET[:N_FRAMES]]."
+    ),
+    selector: str = typer.Option(
+        None,
+        help=f"A selector model file, 'single-best' (with --table), or a pipeline such as "
+        f"'{DEFAULT_PIPELINE}' (the default).",
+    ),
+    table: Path = typer.Option(None, help="Performance table of a training flight (single-best)."),
+    q: float = typer.Option(2.57, help="Tsallis q of the NExt-PF likelihood, in [0, 3)."),
+    particles: int = typer.Option(1000, help="Number of particles."),
+    vo: str = typer.Option("orb", help="Visual odometry estimator (registry 'vo')."),
+    fuser: str = typer.Option("nextpf", help="Fuser (registry 'fusers')."),
+    seed: int = typer.Option(0, help="Seed of the filter's random numbers."),
+    window_m: float = typer.Option(None, help="Search window side (m); default: the pipeline's."),
+    min_confidence: float = typer.Option(0.0, help="Fixes with lower confidence are gated out."),
+    out: Path = typer.Option(None, help="Write the run to this MCAP file."),
+    plot: Path = typer.Option(None, help="Trajectory plot (PNG); default: beside --out."),
+) -> None:
+    """Navigate a flight frame by frame and print the papers' Table 3 for it."""
+    source = parse_flight_source(flight)
+    fl = source.open()
+    chooser = make_chooser(selector, table)
+    config = FlyConfig(
+        vo=vo,
+        fuser=fuser,
+        q=q,
+        particles=particles,
+        seed=seed,
+        navigator=NavigatorConfig(window_m=window_m, min_confidence=min_confidence),
+    )
+    if plot is None and out is not None:
+        plot = out.with_suffix(".png")
+    fly_and_report(fl, chooser, config, out=out, plot=plot)
