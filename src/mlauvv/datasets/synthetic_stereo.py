@@ -420,3 +420,26 @@ class StereoDescent(Sequence[StereoFrame]):
 def render_descent(*, seed: int = 0, n_frames: int = 40, **kwargs) -> StereoDescent:
     """A synthetic stereo descent (see :class:`StereoDescent`)."""
     return StereoDescent(seed=seed, n_frames=n_frames, **kwargs)
+
+
+def truth_at(frame: StereoFrame, u: float, v: float) -> dict[str, float]:
+    """Ground truth for the scene point seen at left pixel ``(u, v)`` (e.g. a box centre).
+
+    Returns ``range`` (m, camera centre to the point), ``height`` (m, camera above the point),
+    ``horizontal`` (m), ``east``/``north`` (m, point minus camera) and ``depth`` (m, optical
+    axis), read from the frame's depth map at the nearest pixel.
+    """
+    cam = frame.camera
+    col = int(min(max(round(u), 0), cam.width - 1))
+    row = int(min(max(round(v), 0), cam.height - 1))
+    z = float(frame.depth[row, col])
+    ray = pixel_rays(float(u), float(v), cam.fx, cam.fy, cam.cx, cam.cy)
+    off = attitude_matrix(*frame.attitude) @ ray * z
+    return {
+        "range": float(np.linalg.norm(off)),
+        "height": float(-off[2]),
+        "horizontal": float(np.hypot(off[0], off[1])),
+        "east": float(off[0]),
+        "north": float(off[1]),
+        "depth": z,
+    }

@@ -12,7 +12,7 @@ import time
 import cv2
 import numpy as np
 
-from mlauvv.errors import ConfigError
+from mlauvv.errors import ConfigError, InputError
 from mlauvv.framework.base import Algorithm
 from mlauvv.plugins.landing.geometry import StereoRig
 from mlauvv.plugins.landing.stereo import (
@@ -41,6 +41,7 @@ class SgbmStereo(Algorithm):
         ransac_iterations: int = 64,
         ransac_threshold_px: float = 0.5,
         min_inliers: int = 6,
+        bootstrap_max_disparity: int = 128,
         seed: int = 0,
     ) -> None:
         self.num_disparities = num_disparities
@@ -51,13 +52,23 @@ class SgbmStereo(Algorithm):
         self.ransac_iterations = ransac_iterations
         self.ransac_threshold_px = ransac_threshold_px
         self.min_inliers = min_inliers
+        self.bootstrap_max_disparity = bootstrap_max_disparity
         self.seed = seed
 
     def disparity_range(self, disparity_prior: float | None) -> tuple[int, int]:
-        """``(lo, n)``: first disparity and SGBM's count (a multiple of 16)."""
+        """``(lo, n)``: first disparity and SGBM's count (a multiple of 16).
+
+        Without a prior SGBM searches ``min_disparity .. bootstrap_max_disparity`` densely.
+        """
+        if disparity_prior is None:
+            span = max(self.num_disparities, self.bootstrap_max_disparity - self.min_disparity)
+            return int(self.min_disparity), 16 * max(1, math.ceil(span / 16))
+        if not math.isfinite(disparity_prior):
+            raise InputError(
+                f"landing 'sgbm': disparity prior must be finite, got {disparity_prior!r}"
+            )
         n = 16 * max(1, math.ceil(self.num_disparities / 16))
-        lo = int(self.min_disparity) if disparity_prior is None else round(disparity_prior - n / 2)
-        return lo, n
+        return round(disparity_prior - n / 2), n
 
     def disparity_map(
         self, left: np.ndarray, right: np.ndarray, box: Box, *, disparity_prior: float | None = None
@@ -122,7 +133,7 @@ class SgbmStereo(Algorithm):
         # Flat regions give no texture to match: count pixels with gradient as "keypoints".
         patch = lg[box[1] : box[1] + box[3], box[0] : box[0] + box[2]]
         textured = int((cv2.Laplacian(patch, cv2.CV_16S)[::step, ::step] != 0).sum())
-        pos = vals > 0
+        pos = vals >= 0.5  # as ZNCC: within precision of zero is infinity
         m = StereoMatches(uv[pos], vals[pos], np.ones(int(pos.sum())), textured, int((~pos).sum()))
         timings = {"matching": (time.perf_counter() - t0) * 1e3}
         return distance_from_matches(

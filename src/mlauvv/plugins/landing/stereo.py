@@ -7,6 +7,9 @@ left-right consistency check; ``Z = f B / d``; RANSAC on a disparity plane to re
 ``Ed = mean(Z_i)`` over the inliers inside the landing box; horizontal displacement from the
 distance and the attitude angle ``alpha`` (``horizontal = Ed sin(alpha)``).
 
+The box is centred on a disparity prior (the previous frame's, or ``f B / altitude``); without
+one, a wide search on the strongest keypoints places it (``bootstrap_max_disparity``).
+
 ZNCC is vectorised: right-image window sums come from box filters, and each keypoint's patch is
 correlated with all its candidates in one ``einsum``; there is no per-pixel Python loop.
 """
@@ -72,6 +75,8 @@ class StereoMatches:
     n_rejected_nonpositive: int = 0
     keypoints: np.ndarray | None = None
     """All detected keypoints, int (m, 2) (x, y), matched or not (None for dense sources)."""
+    search_range: tuple[int, int] | None = None
+    """Integer disparities searched, ``(lo, hi)``."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -198,6 +203,8 @@ class ZnccStereo(Algorithm):
         ransac_iterations: int = 64,
         ransac_threshold_px: float = 0.5,
         min_inliers: int = 6,
+        bootstrap_max_disparity: int = 128,
+        min_valid_disparity: float = 0.5,
         seed: int = 0,
     ) -> None:
         self.num_disparities = num_disparities
@@ -212,6 +219,8 @@ class ZnccStereo(Algorithm):
         self.ransac_iterations = ransac_iterations
         self.ransac_threshold_px = ransac_threshold_px
         self.min_inliers = min_inliers
+        self.bootstrap_max_disparity = bootstrap_max_disparity
+        self.min_valid_disparity = min_valid_disparity
         self.seed = seed
 
     def _check_params(self) -> None:
@@ -267,13 +276,53 @@ class ZnccStereo(Algorithm):
             border=border,
         )
         n_kp = len(pts)
-        empty = StereoMatches(np.zeros((0, 2)), np.zeros(0), np.zeros(0), n_kp, keypoints=pts)
+        empty = StereoMatches(
+            np.zeros((0, 2)), np.zeros(0), np.zeros(0), n_kp, keypoints=pts, search_range=(lo, hi)
+        )
         if n_kp == 0:
             self._time(timings, t0, t1)
             return empty
         xs, ys = pts[:, 0], pts[:, 1]
         textured = ls.norm[ys, xs] / self.window >= self.min_patch_std
         xs, ys = xs[textured], ys[textured]
+        if disparity_prior is None and self.bootstrap_max_disparity > hi:
+            lo, hi = self._bootstrap(ls, rs, xs, ys, lo)
+        disp, c0, good = self._match_at(ls, rs, xs, ys, lo, hi)
+        # A disparity within matching precision of zero is a point at infinity: no distance.
+        nonpos = good & (disp < self.min_valid_disparity)
+        good &= disp >= self.min_valid_disparity
+        self._time(timings, t0, t1)
+        return StereoMatches(
+            uv=np.column_stack([xs[good], ys[good]]).astype(float),
+            disparity=disp[good].astype(float),
+            score=c0[good],
+            n_keypoints=n_kp,
+            n_rejected_nonpositive=int(nonpos.sum()),
+            keypoints=pts,
+            search_range=(int(lo), int(hi)),
+        )
+
+    def _bootstrap(self, ls, rs, xs, ys, lo: int) -> tuple[int, int]:
+        """Without a prior: a wide search on the strongest keypoints centres the narrow box.
+
+        The paper's 16-pixel box only covers one range band; its centre comes from the median
+        disparity of up to 64 keypoints matched over ``min_disparity .. bootstrap_max``.
+        """
+        n = min(len(xs), 64)
+        disp, _, good = self._match_at(
+            ls, rs, xs[:n], ys[:n], lo, int(self.bootstrap_max_disparity)
+        )
+        if good.sum() < 5:
+            return lo, lo + self.num_disparities - 1
+        return self.disparity_range(float(np.median(disp[good])))
+
+    def _match_at(self, ls, rs, xs, ys, lo: int, hi: int):
+        """ZNCC over disparities lo..hi, parabolic sub-pixel peak, left-right check.
+
+        Returns ``(disparity float (n,), peak score (n,), good bool (n,))``.
+        """
+        h, w = ls.f.shape
+        half = self.window // 2
         # Candidates lo-1 .. hi+1: the outer two only serve the parabola of an edge peak.
         ds = np.arange(lo - 1, hi + 2)
         dx = -np.broadcast_to(ds, (len(xs), len(ds)))
@@ -296,8 +345,7 @@ class ZnccStereo(Algorithm):
         good = interior & (c0 >= self.min_score)
         # Left-right check: the right patch must pick (nearly) the same disparity back.
         xr = xs - ds[k]
-        inside = (xr >= half) & (xr < w - half)
-        good &= inside
+        good &= (xr >= half) & (xr < w - half)
         xr_c = np.clip(xr, half, w - half - 1)
         yr = np.clip(ys + best_dy, half, h - half - 1)
         back = _zncc_scores(
@@ -305,17 +353,7 @@ class ZnccStereo(Algorithm):
         )
         d_back = ds[1:-1][np.argmax(back, axis=1)]
         good &= np.abs(d_back - ds[k]) <= self.lr_tolerance
-        nonpos = good & (disp <= 0)
-        good &= disp > 0
-        self._time(timings, t0, t1)
-        return StereoMatches(
-            uv=np.column_stack([xs[good], ys[good]]).astype(float),
-            disparity=disp[good].astype(float),
-            score=c0[good],
-            n_keypoints=n_kp,
-            n_rejected_nonpositive=int(nonpos.sum()),
-            keypoints=pts,
-        )
+        return disp, c0, good
 
     @staticmethod
     def _time(timings: dict[str, float] | None, t0: float, t1: float) -> None:
@@ -387,7 +425,7 @@ def distance_from_matches(
         )
     if len(m.disparity) == 0:
         why = (
-            f"no positive disparities ({m.n_rejected_nonpositive} matches had d <= 0)"
+            f"no positive disparities ({m.n_rejected_nonpositive} matches had d near or below 0)"
             if m.n_rejected_nonpositive
             else f"no reliable match among {m.n_keypoints} keypoints"
         )
