@@ -1,7 +1,7 @@
 """``mlauvv flight ...``: inspect and import flight folders.
 
-``flight_app`` is the sub-app; other modules add their own commands to it (``flight render``
-lives in ``cli/render_cmd.py``).
+``flight_app`` is the sub-app with ``flight info`` and ``flight render``; other modules add
+their own commands to it (``flight import`` lives in its own module).
 """
 
 from __future__ import annotations
@@ -63,6 +63,45 @@ def info_command(
     for w in caught:
         console.print(f"[yellow]warning:[/] {w.message}", highlight=False)
     console.print(f"[green]ok[/]: {len(flight.records)} frames readable")
+
+
+@flight_app.command("render")
+def render_command(
+    out: Path = typer.Option(..., "--out", "-o", help="Folder to write the flight into."),
+    seed: int = typer.Option(0, "--seed", help="World and flight seed (>= 0)."),
+    frames: int | None = typer.Option(
+        None, "--frames", "-n", help="Number of frames (default: the preset's)."
+    ),
+    preset: str = typer.Option(
+        "default", "--preset", "-p", help="Synthetic preset: default, small, straight, lawnmower."
+    ),
+    image_format: str = typer.Option("png", "--format", help="Frame image format (png or jpg)."),
+    force: bool = typer.Option(False, "--force", help="Replace a flight already in --out."),
+) -> None:
+    """Render a synthetic flight (world, reference, frames, truth) into a flight folder."""
+    from mlauvv.datasets.folder import write_flight_folder
+    from mlauvv.datasets.synthetic import render_flight
+    from mlauvv.framework.types import LAND_COVER_CLASSES
+
+    # Validate before the slow part so that a bad option costs nothing.
+    flight = render_flight(seed=seed, n_frames=frames, preset=preset)
+    with console.status("painting the world and the reference"):
+        _ = flight.reference
+    with _progress() as bar:
+        task = bar.add_task("rendering frames", total=len(flight.records))
+        manifest = write_flight_folder(
+            flight,
+            out,
+            image_format=image_format,
+            overwrite=force,
+            progress=lambda i, n: bar.update(task, completed=i),
+        )
+    labels = Counter(r.label for r in flight.records)
+    console.print(
+        f"[green]wrote[/] {manifest}: {len(flight.records)} frames, preset {preset}, seed {seed}; "
+        "labels " + ", ".join(f"{k} {labels.get(k, 0)}" for k in LAND_COVER_CLASSES),
+        highlight=False,
+    )
 
 
 def summary_table(flight, sizes: list[tuple[int, int]]) -> Table:

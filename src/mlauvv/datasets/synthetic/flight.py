@@ -29,6 +29,7 @@ from mlauvv.datasets.synthetic.reference import (
     draw_misregistration,
     render_reference,
 )
+from mlauvv.datasets.synthetic.trajectory import Trajectory
 from mlauvv.datasets.synthetic.world import (
     STREAM_FRAME,
     STREAM_PRIOR,
@@ -65,7 +66,18 @@ def _wander(
 def _truth(seed: int, cfg: SyntheticConfig, world: World) -> FlightTruth:
     rng = stream_rng(seed, STREAM_TRAJECTORY)
     t = np.arange(cfg.n_frames) * cfg.frame_interval
-    xy, course = cfg.trajectory.sample(cfg.speed * t)
+    step = cfg.speed * cfg.frame_interval
+    path = cfg.trajectory
+    if not isinstance(path, Trajectory):
+        path = path(world.scene, step * (cfg.n_frames - 1))
+    if step * (cfg.n_frames - 1) > path.length + 1e-6:
+        most = int(path.length / step + 1e-9) + 1
+        raise ConfigError(
+            f"synthetic: {cfg.n_frames} frames at {cfg.speed:g} m/s every {cfg.frame_interval:g} s "
+            f"need {step * (cfg.n_frames - 1):.0f} m of path, the preset's is {path.length:.0f} m "
+            f"(at most {most} frames)"
+        )
+    xy, course = path.sample(cfg.speed * t)
     # Fixed draw order, independent of n_frames: a shorter flight is a prefix of a longer one.
     side = _wander(rng, t, cfg.cross_track_m, (30, 150))
     yaw = _wander(rng, t, cfg.yaw_jitter_deg, (15, 90))

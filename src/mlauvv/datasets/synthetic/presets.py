@@ -2,17 +2,25 @@
 
 ``default`` follows the papers' RMAX flight: 1,443 frames over ~1 km at 3 m/s from 60 m,
 288x360 frames at 0.12 m/px (fx = 500 px), a 1 km² world whose reference is 0.5 m/px. Its
-frame interval is 1000 m / 3 m/s / 1442 ≈ 0.231 s (about 4.3 frames/s). ``small`` is a 40-frame
-flight over a 300x240 m world for tests.
+frame interval is 1000 m / 3 m/s / 1442 ≈ 0.231 s (about 4.3 frames/s). ``small`` is a 48-frame
+flight over a 300x240 m world for tests and demos; its path is planned on the scene (:func:`tour`)
+so that it meets every land-cover class whatever the seed.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import itertools
+import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
-from mlauvv.datasets.synthetic.scene import WorldConfig
+import cv2
+import numpy as np
+
+from mlauvv.datasets.synthetic.paint import LABEL_CODES, paint_labels
+from mlauvv.datasets.synthetic.scene import Scene, WorldConfig
 from mlauvv.datasets.synthetic.trajectory import Trajectory, lawnmower, straight
 from mlauvv.errors import ConfigError
 
@@ -22,11 +30,12 @@ class SyntheticConfig:
     """Everything that defines a synthetic flight besides its seed."""
 
     world: WorldConfig = field(default_factory=WorldConfig)
-    trajectory: Trajectory = field(
+    trajectory: Trajectory | Callable[[Scene, float], Trajectory] = field(
         default_factory=lambda: Trajectory(
             ((325.0, 425.0), (675.0, 425.0), (675.0, 575.0), (325.0, 575.0), (325.0, 760.0))
         )
     )
+    """The path, or a planner ``(scene, length_m) -> Trajectory`` (see :func:`tour`)."""
     n_frames: int = 1443
     speed: float = 3.0
     """Ground speed, m/s."""
@@ -91,6 +100,69 @@ class SyntheticConfig:
                 raise ConfigError(f"synthetic: {k} must be >= 0, got {getattr(self, k)}")
 
 
+def _footprint_labels(scene: Scene, box_m: float, min_fraction: float) -> np.ndarray:
+    """Label code (see :data:`~.paint.LABEL_CODES`) of a ``box_m`` square footprint centred on
+    each 1 m cell, by the papers' precedence."""
+    labels = paint_labels(scene, 1.0)
+    k = max(1, round(box_m))
+    out = np.full(labels.shape, LABEL_CODES["smooth"], np.uint8)
+    for name in ("road", "crossroad", "building"):  # lowest first: higher classes overwrite
+        frac = cv2.blur((labels == LABEL_CODES[name]).astype(np.float32), (k, k))
+        out[frac >= min_fraction] = LABEL_CODES[name]
+    return out
+
+
+def tour(scene: Scene, length: float, *, margin: float = 32.0, leg: float = 35.0) -> Trajectory:
+    """A path of at least ``length`` metres through every land-cover class, in the order smooth,
+    building, crossroad, road, about ``leg`` metres apart: found on the footprint label map
+    around the crossing nearest the world centre. Waypoints stay ``margin`` metres inside the
+    world so that the frame footprints do too."""
+    cfg = scene.config
+    lo, hi = np.array([margin, margin]), np.array([cfg.width_m - margin, cfg.height_m - margin])
+    # Inner square for the classes a frame must contain, outer one for smooth (which must not).
+    inner = _footprint_labels(scene, 30.0, 0.03)
+    outer = _footprint_labels(scene, 46.0, 0.01)
+    rows, cols = np.mgrid[0 : inner.shape[0], 0 : inner.shape[1]]
+    xy = np.column_stack([(cols.ravel() + 0.5), cfg.height_m - (rows.ravel() + 0.5)])
+    inside = np.all((xy >= lo) & (xy <= hi), axis=1)
+
+    def cells(code_map: np.ndarray, name: str) -> np.ndarray:
+        return xy[inside & (code_map.ravel() == LABEL_CODES[name])]
+
+    def nearest(cands: np.ndarray, to: np.ndarray, at_least: float) -> np.ndarray | None:
+        d = np.hypot(*(cands - to).T)
+        d[d < at_least] = np.inf
+        return cands[int(np.argmin(d))] if len(d) and np.isfinite(d).any() else None
+
+    centre = np.array([cfg.width_m, cfg.height_m]) / 2
+    way: list[np.ndarray] = []
+    cross = nearest(cells(inner, "crossroad"), centre, 0.0)
+    if cross is not None:
+        centres = np.array([b.polygon.mean(0) for b in scene.buildings]).reshape(-1, 2)
+        house = nearest(centres[np.all((centres >= lo) & (centres <= hi), axis=1)], cross, leg)
+        field = None if house is None else nearest(cells(outer, "smooth"), house, 1.6 * leg)
+        way = [p for p in (field, house, cross) if p is not None]
+        roads = cells(inner, "road")
+        ring = roads[np.abs(np.hypot(*(roads - cross).T) - leg) < 5.0]
+        if len(ring):  # the road cell on the ring farthest from where we came from
+            way.append(ring[np.argmax(np.hypot(*(ring - way[0]).T))])
+    if len(way) < 2:  # no crossing or nothing around it: cross the world
+        way = [np.array([lo[0], centre[1]]), np.array([hi[0], centre[1]])]
+    # Rounded turns make the path shorter than its legs: ask for some slack.
+    length = 1.1 * length + 10
+    so_far = sum(math.hypot(*(q - p)) for p, q in itertools.pairwise(way))
+    if so_far < length:  # finish on, then towards open space
+        d = way[-1] - way[-2]
+        ahead = np.clip(way[-1] + d / max(math.hypot(*d), 1e-9) * (length - so_far), lo, hi)
+        if math.hypot(*(ahead - way[-1])) > 1.0:
+            so_far += math.hypot(*(ahead - way[-1]))
+            way.append(ahead)
+    if so_far < length:
+        corners = [np.array([x, y]) for x in (lo[0], hi[0]) for y in (lo[1], hi[1])]
+        way.append(max(corners, key=lambda c: float(np.hypot(*(c - way[-1])))))
+    return Trajectory(tuple((float(x), float(y)) for x, y in way))
+
+
 def _small() -> SyntheticConfig:
     world = WorldConfig(
         width_m=300.0,
@@ -100,8 +172,7 @@ def _small() -> SyntheticConfig:
         village=False,
         ponds_per_km2=0.0,
     )
-    path = Trajectory(((80.0, 105.0), (190.0, 105.0), (190.0, 160.0)))
-    return SyntheticConfig(world=world, trajectory=path, n_frames=40, frame_interval=1.0)
+    return SyntheticConfig(world=world, trajectory=tour, n_frames=48, frame_interval=1.0)
 
 
 PRESETS: dict[str, Any] = {
