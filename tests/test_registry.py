@@ -158,8 +158,6 @@ def test_a_third_party_entry_point_plugin_is_registered_with_its_origin(third_pa
 
 def test_a_third_party_plugin_is_listed_by_the_cli_and_used_in_a_pipeline(third_party_site):
     regs = build_registries()
-    if "ncc" not in regs.matchers:  # TODO(lead): drop once the ncc matcher has landed
-        pytest.skip("matcher 'ncc' not registered yet")
     pipe = Pipeline.from_spec("gauss+laplace+ncc", regs)
     assert type(pipe.edge).__name__ == "LaplaceEdges"
     out = subprocess.run(

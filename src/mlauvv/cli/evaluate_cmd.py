@@ -6,12 +6,13 @@ import math
 from pathlib import Path
 
 import typer
+from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 from rich.table import Table
 
 from mlauvv.cli import app, console, err_console
 from mlauvv.errors import ConfigError
-from mlauvv.framework.evaluate import DEFAULT_PRIOR_OFFSET_M, evaluate_flight
+from mlauvv.framework.evaluate import DEFAULT_PRIOR_OFFSET_M, check_options, evaluate_flight
 from mlauvv.framework.flightsource import parse_flight_source
 from mlauvv.framework.localize import DEFAULT_WINDOW_M
 from mlauvv.framework.performance import ClassSummary, PerformanceTable, class_summary
@@ -62,7 +63,9 @@ def table1(
 
 def print_table1(table: PerformanceTable) -> None:
     summary = class_summary(table)
-    console.print(table1(summary))
+    # Piped into a file or a log the table keeps its natural width instead of wrapping at 80.
+    out = console if console.is_terminal else Console(width=200)
+    out.print(table1(summary))
     best = summary.best_per_class()
     for c in summary.classes:
         console.print(f"best for [bold]{c or '(unlabelled)'}[/]: {best[c]}")
@@ -102,7 +105,10 @@ def evaluate_command(
         None, "--workers", "-w", help="Local worker processes (default: one per core; 1: none)."
     ),
     prior_offset: float = typer.Option(
-        DEFAULT_PRIOR_OFFSET_M, "--prior-offset", help="Prior = truth + offset up to M metres."
+        DEFAULT_PRIOR_OFFSET_M,
+        "--prior-offset-m",
+        "--prior-offset",
+        help="Prior = ground truth + a seeded offset uniform on the disk of this radius (m).",
     ),
     seed: int = typer.Option(0, "--seed", help="Seed of the prior offsets."),
     window: float = typer.Option(
@@ -115,6 +121,9 @@ def evaluate_command(
     """Run every pipeline on every frame of a labelled flight and print the paper's Table 1."""
     source = parse_flight_source(flight)
     specs = expand_pipelines(pipelines)
+    check_options(
+        prior_offset_m=prior_offset, window_m=window, n_workers=workers, batch_size=batch_size
+    )
     fl = source.open()
     positions = _frame_positions(len(fl), limit, stride)
     total = len(fl) if positions is None else len(positions)

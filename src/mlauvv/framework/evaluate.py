@@ -130,6 +130,24 @@ def _check_flight(flight: Flight, records: Sequence[FrameRecord]) -> None:
         frame_priors(rec)
 
 
+def check_options(
+    *,
+    prior_offset_m: float = DEFAULT_PRIOR_OFFSET_M,
+    window_m: float = DEFAULT_WINDOW_M,
+    n_workers: int | None = None,
+    batch_size: int | None = None,
+) -> None:
+    """:class:`ConfigError` for an option of :func:`evaluate_flight` out of range."""
+    if not (math.isfinite(prior_offset_m) and prior_offset_m >= 0):
+        raise ConfigError(f"prior offset must be >= 0 metres, got {prior_offset_m!r}")
+    if not (math.isfinite(window_m) and window_m > 0):
+        raise ConfigError(f"search window must be > 0 metres, got {window_m!r}")
+    if n_workers is not None and int(n_workers) < 1:
+        raise ConfigError(f"workers must be >= 1, got {n_workers}")
+    if batch_size is not None and int(batch_size) < 1:
+        raise ConfigError(f"batch size must be >= 1, got {batch_size}")
+
+
 def evaluate_flight(
     flight: Flight | FlightSource,
     pipelines: str | Sequence[str] = "paper",
@@ -151,10 +169,9 @@ def evaluate_flight(
     1: in this process). ``progress(done, total)`` is called as frames complete.
     """
     specs = tuple(expand_pipelines(pipelines))
-    if not (math.isfinite(prior_offset_m) and prior_offset_m >= 0):
-        raise ConfigError(f"prior offset must be >= 0 metres, got {prior_offset_m!r}")
-    if not (math.isfinite(window_m) and window_m > 0):
-        raise ConfigError(f"search window must be > 0 metres, got {window_m!r}")
+    check_options(
+        prior_offset_m=prior_offset_m, window_m=window_m, n_workers=n_workers, batch_size=batch_size
+    )
     source = flight if isinstance(flight, FlightSource) else source_of(flight)
     fl = flight.open() if isinstance(flight, FlightSource) else flight
     records = fl.records if frames is None else [fl.records[int(i)] for i in frames]
