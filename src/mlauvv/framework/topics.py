@@ -24,26 +24,32 @@ METADATA_NAME = "mlauvv"
 """Name of the MCAP metadata record that marks a file as an mlauvv run."""
 LOCAL_FRAME = "local_enu"
 
-_VEC2 = {"type": "array", "items": {"type": "number"}, "minItems": 2, "maxItems": 2}
+# Non-finite numbers are not JSON: NaN is written as null, +-inf as "Infinity"/"-Infinity".
+_NUM = {"type": ["number", "null", "string"]}
+_VEC2 = {"type": "array", "items": _NUM, "minItems": 2, "maxItems": 2}
+_SEQ = {"type": "integer", "description": "0, 1, ... in flying order (frame may skip)"}
 _VEC2_OR_NULL = {"anyOf": [_VEC2, {"type": "null"}]}
-_COV = {"anyOf": [{"type": "array", "items": _VEC2, "minItems": 2, "maxItems": 2}, {"type": "null"}]}
+_COV = {
+    "anyOf": [{"type": "array", "items": _VEC2, "minItems": 2, "maxItems": 2}, {"type": "null"}]
+}
 
 _MEASUREMENT = {
     "type": "object",
     "properties": {
         "frame": {"type": "integer"},
+        "seq": _SEQ,
         "kind": {"enum": ["absolute", "displacement"]},
         "source": {"type": "string"},
         "valid": {"type": "boolean"},
         "reason": {"type": "string"},
         "position": _VEC2_OR_NULL,
         "covariance": _COV,
-        "confidence": {"type": ["number", "null"]},
-        "runtime_ms": {"type": ["number", "null"]},
+        "confidence": _NUM,
+        "runtime_ms": _NUM,
         "fused": {"type": "boolean", "description": "handed to the fuser as is (not gated)"},
         "extras": {"type": "object"},
     },
-    "required": ["frame", "kind", "source", "valid", "reason", "position", "fused"],
+    "required": ["frame", "seq", "kind", "source", "valid", "reason", "position", "fused"],
 }
 
 
@@ -79,14 +85,16 @@ FRAME = JsonTopic(
         "type": "object",
         "properties": {
             "frame": {"type": "integer"},
+            "seq": _SEQ,
             "name": {"type": "string"},
             "timestamp": {"type": "number"},
             "altitude": {"type": ["number", "null"]},
             "heading": {"type": ["number", "null"]},
             "label": {"type": ["string", "null"]},
             "truth": _VEC2_OR_NULL,
+            "stage_ms": {"type": "object", "additionalProperties": {"type": "number"}},
         },
-        "required": ["frame", "timestamp", "truth"],
+        "required": ["frame", "seq", "timestamp", "truth"],
     },
     "per-frame record: index, name, time, priors, truth (map metres)",
 )
@@ -97,12 +105,14 @@ DECISION = JsonTopic(
         "type": "object",
         "properties": {
             "frame": {"type": "integer"},
+            "seq": _SEQ,
             "pipeline": {"type": "string"},
-            "features": {"type": "object", "additionalProperties": {"type": "number"}},
-            "probabilities": {"type": "object", "additionalProperties": {"type": "number"}},
-            "runtime_ms": {"type": ["number", "null"]},
+            "features": {"type": "object", "additionalProperties": _NUM},
+            "feature_order": {"type": "array", "items": {"type": "string"}},
+            "probabilities": {"type": "object", "additionalProperties": _NUM},
+            "runtime_ms": _NUM,
         },
-        "required": ["frame", "pipeline"],
+        "required": ["frame", "seq", "pipeline"],
     },
     "the selector's pipeline choice with its features and class probabilities",
 )
@@ -115,16 +125,20 @@ FUSION = JsonTopic(
         "type": "object",
         "properties": {
             "frame": {"type": "integer"},
+            "seq": _SEQ,
             "mean": _VEC2,
             "covariance": _COV,
-            "ess": {"type": ["number", "null"]},
+            "prediction": _VEC2,
+            "ess": _NUM,
+            "q": {"type": "number"},
+            "log_weights": {"type": "array", "items": _NUM},
             "n_particles": {"type": "integer"},
             "status": {"type": "string"},
             "resampled": {"type": "boolean"},
             "ellipse95": {"type": "array", "items": {"type": "number"}},
             "particles": {"type": "array", "items": _VEC2},
         },
-        "required": ["frame", "mean", "covariance", "status"],
+        "required": ["frame", "seq", "mean", "covariance", "status"],
     },
     "the fuser's belief after the frame: mean, covariance, ESS, optional particle subsample",
 )
@@ -135,6 +149,7 @@ FAULT = JsonTopic(
         "type": "object",
         "properties": {
             "frame": {"type": "integer"},
+            "seq": _SEQ,
             "stage": {"type": "string"},
             "plugin": {"type": "string"},
             "error": {"type": "string"},
