@@ -157,9 +157,13 @@ def poses_from_exif(paths: list[Path]) -> list[SourcePose]:
     out = []
     for p in paths:
         ex = read_exif_pose(p)
-        yaw, col = (ex.gimbal_yaw, "xmp:GimbalYawDegree") if ex.gimbal_yaw is not None else (
-            ex.flight_yaw,
-            "xmp:FlightYawDegree" if ex.flight_yaw is not None else None,
+        yaw, col = (
+            (ex.gimbal_yaw, "xmp:GimbalYawDegree")
+            if ex.gimbal_yaw is not None
+            else (
+                ex.flight_yaw,
+                "xmp:FlightYawDegree" if ex.flight_yaw is not None else None,
+            )
         )
         out.append(
             SourcePose(
@@ -177,3 +181,91 @@ def poses_from_exif(paths: list[Path]) -> list[SourcePose]:
             )
         )
     return out
+
+
+# Nominal sensor widths (mm) of cameras common in small-UAV data sets, by EXIF model. Heights
+# follow from each frame's aspect ratio (square pixels; a 16:9 mode crops a 4:3 sensor).
+SENSOR_WIDTH_MM: dict[str, float] = {
+    "canon powershot elph 300 hs": 6.17,  # 1/2.3"
+    "fc300s": 6.17,  # DJI Phantom 3 Standard, 1/2.3"
+    "fc300x": 6.17,  # DJI Phantom 3 Professional/Advanced
+    "fc330": 6.17,  # DJI Phantom 4
+    "fc220": 6.17,  # DJI Mavic Pro
+    "fc7203": 6.17,  # DJI Mavic Mini, 1/2.3"
+    "fc6310": 13.2,  # DJI Phantom 4 Pro, 1"
+    "fc6310s": 13.2,
+    "l1d-20c": 13.2,  # DJI Mavic 2 Pro, 1"
+    "fc6520": 17.3,  # DJI Zenmuse X5S, micro four thirds
+}
+DEFAULT_FOCAL_MM = 4.3
+DEFAULT_SENSOR_WIDTH_MM = 6.17
+"""Fallback camera: a 1/2.3-inch sensor behind a 4.3 mm lens (about 71 degrees horizontal field
+of view), typical of small-UAV cameras. Import warns whenever it is used."""
+
+
+def sensor_width_for(model: str | None) -> float | None:
+    """Nominal sensor width (mm) of a known camera ``model`` (case-insensitive), else None."""
+    if not model:
+        return None
+    return SENSOR_WIDTH_MM.get(model.strip().lower())
+
+
+@dataclass(frozen=True)
+class CameraGuess:
+    """A camera in focal length + sensor size, and how each part was found."""
+
+    focal_mm: float
+    sensor_width_mm: float
+    sensor_height_mm: float
+    model: str | None
+    source: str
+    defaulted: tuple[str, ...]
+    """What fell back to the default camera ("focal length", "sensor size"); empty = none."""
+
+    def focal_px(self, width: int, height: int) -> float:
+        """Mean focal length in pixels for frames of ``width`` x ``height``."""
+        return 0.5 * (
+            self.focal_mm / self.sensor_width_mm * width
+            + self.focal_mm / self.sensor_height_mm * height
+        )
+
+
+def guess_camera(
+    rows: list[SourcePose],
+    size: tuple[int, int],
+    *,
+    focal_mm: float | None = None,
+    sensor_mm: tuple[float, float | None] | None = None,
+) -> CameraGuess:
+    """The camera of frames of ``size`` from options, else the data, else the default.
+
+    The focal length comes from ``focal_mm`` or the first row that has one; the sensor from
+    ``sensor_mm`` (``(width, height)``, height None = from the frames' aspect with square
+    pixels) or :data:`SENSOR_WIDTH_MM` by the rows' camera model. Missing parts take the
+    default camera (:data:`DEFAULT_FOCAL_MM`, :data:`DEFAULT_SENSOR_WIDTH_MM`).
+    """
+    w, h = size
+    model = next((r.model for r in rows if r.model), None)
+    focal = focal_mm or next((r.focal_mm for r in rows if r.focal_mm), None)
+    how, defaulted = [], []
+    if focal is None:
+        focal, _ = DEFAULT_FOCAL_MM, defaulted.append("focal length")
+        how.append(f"default focal length {DEFAULT_FOCAL_MM:g} mm")
+    else:
+        how.append("focal length from --focal-mm" if focal_mm else "focal length from the data")
+    sw, sh = sensor_mm if sensor_mm is not None else (sensor_width_for(model), None)
+    if sensor_mm is not None:
+        how.append("sensor from --sensor-mm")
+    elif sw is not None:
+        how.append(f"nominal sensor width of {model}")
+    else:
+        sw, _ = DEFAULT_SENSOR_WIDTH_MM, defaulted.append("sensor size")
+        how.append(f"default sensor width {DEFAULT_SENSOR_WIDTH_MM:g} mm")
+    return CameraGuess(
+        focal_mm=float(focal),
+        sensor_width_mm=float(sw),
+        sensor_height_mm=float(sh or sw * h / w),
+        model=model,
+        source="; ".join(how),
+        defaulted=tuple(defaulted),
+    )

@@ -21,6 +21,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from mlauvv.errors import DataError
 from mlauvv.framework.imageio import read_image
 
 
@@ -109,7 +110,9 @@ def measure_pair_motion(
             gray = read_image(paths[k], gray=True)
             h, w = gray.shape
             s = min(1.0, max_width / w)
-            small = cv2.resize(gray, None, fx=s, fy=s, interpolation=cv2.INTER_AREA) if s < 1 else gray
+            small = (
+                cv2.resize(gray, None, fx=s, fy=s, interpolation=cv2.INTER_AREA) if s < 1 else gray
+            )
             kp, desc = sift.detectAndCompute(small, None)
             pts = np.float32([q.pt for q in kp]).reshape(-1, 2) / s
             for old in [o for o in cache if o < k - 1]:  # pairs advance: keep memory flat
@@ -199,3 +202,86 @@ def correct_headings(base: np.ndarray, pairs: Sequence[PairMotion]) -> HeadingCo
         votes = np.bincount(k[near], minlength=4)
         turns[f] = int(np.argmax(votes)) if votes.max() > 1 else int(k[near[0]])
     return HeadingCorrection(offset, turns, len(res))
+
+
+MIN_CALIBRATION_PAIRS = 3
+
+
+def altitude_prior(
+    rel_alt: Sequence[float | None],
+    gps_alt: Sequence[float | None],
+    pairs: Sequence[PairMotion],
+    focal_px: float,
+    *,
+    where: Sequence[str],
+) -> tuple[np.ndarray, str]:
+    """``(N,)`` height above ground per frame and a sentence saying where it came from.
+
+    A relative altitude (above the take-off point) is taken as it is. Otherwise image motion
+    calibrates it: each registered pair's GSD times ``focal_px`` is the height above ground, so
+    the GPS altitude (above sea level) minus the median ground elevation gives each frame's
+    height; without a GPS altitude the median height is used for every frame. ``where`` names
+    each frame's source row for messages.
+    """
+    n = len(rel_alt)
+    if all(a is not None and a > 0 for a in rel_alt):
+        return np.array(rel_alt, dtype=float), "relative altitude (above take-off) of the data"
+    if len(pairs) < MIN_CALIBRATION_PAIRS:
+        raise DataError(
+            f"altitude above ground unknown: the data has no relative altitude and image motion "
+            f"calibrated only {len(pairs)} frame pair(s) (need {MIN_CALIBRATION_PAIRS}); pass "
+            "--altitude METRES"
+        )
+    agl = np.array([m.gsd * focal_px for m in pairs])
+    if all(a is not None for a in gps_alt):
+        ground = float(np.median([gps_alt[m.i] - a for m, a in zip(pairs, agl, strict=True)]))
+        out = np.array(gps_alt, dtype=float) - ground
+        if (out <= 0).any():
+            raise DataError(
+                f"{where[int(np.argmin(out))]}: GPS altitude is below the ground elevation "
+                f"{ground:.1f} m calibrated from image motion; pass --altitude METRES"
+            )
+        return out, (
+            f"GPS altitude minus ground elevation {ground:.1f} m calibrated from image motion "
+            f"({len(pairs)} frame pairs)"
+        )
+    med = float(np.median(agl))
+    return np.full(n, med), (
+        f"constant {med:.1f} m calibrated from image motion ({len(pairs)} frame pairs)"
+    )
+
+
+def heading_prior(
+    yaw: Sequence[float | None],
+    yaw_label: str,
+    positions: np.ndarray,
+    pairs: Sequence[PairMotion],
+) -> tuple[np.ndarray, str | None, HeadingCorrection | None]:
+    """``(N,)`` heading per frame (NaN = unknown), its source, and the image-motion correction.
+
+    The base is the data's yaw when every frame has one, else the GPS track's direction of
+    travel. Registered ``pairs`` correct the base for a constant offset (camera mount, crab
+    angle) and per-frame quarter turns (a leg flown backwards, a yaw log that disagrees with the
+    images); with none the base is returned as it is.
+    """
+    n = len(yaw)
+    if all(y is not None for y in yaw):
+        base, what = np.array(yaw, dtype=float) % 360.0, yaw_label
+    elif np.all(np.isfinite(positions), axis=1).sum() >= 2:
+        base, what = track_headings(positions), "GPS track direction of travel"
+    else:
+        return np.full(n, np.nan), None, None
+    corr = correct_headings(base, pairs)
+    if corr.pairs == 0:
+        return base, f"{what} (not checked against image motion)", None
+    out = (base + corr.offset + 90.0 * corr.quarter_turns) % 360.0
+    turned = int(np.count_nonzero(corr.quarter_turns))
+    extra = f", {turned} frame(s) turned by quarter turns" if turned else ""
+    return (
+        out,
+        (
+            f"{what} corrected by image motion (offset {corr.offset:+.1f} deg from {corr.pairs} "
+            f"frame pairs{extra})"
+        ),
+        corr,
+    )
