@@ -32,6 +32,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "mlauvv.cli.plugins_cmd",
     "mlauvv.cli.lut_cmd",
     "mlauvv.cli.flight_cmd",
+    "mlauvv.cli.flight_import_cmd",
     "mlauvv.cli.evaluate_cmd",
     "mlauvv.cli.select_cmd",
     "mlauvv.cli.fly_cmd",
