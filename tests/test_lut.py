@@ -42,6 +42,19 @@ def test_lut_back_end_equals_float_back_end_on_every_pixel(img, threshold):
     assert np.array_equal(lut.extract(img), mlp.extract(img))
 
 
+@settings(max_examples=80, deadline=None)
+@given(
+    binary=arrays(
+        np.uint8, st.tuples(st.integers(1, 30), st.integers(1, 30)), elements=st.integers(0, 1)
+    ),
+    table=arrays(np.uint8, 512, elements=st.integers(0, 1)),
+)
+def test_fast_look_up_is_the_table_at_every_window_code(binary, table):
+    # apply_lut packs 8 pixels per uint64 word; it must equal the plain definition for any
+    # table (not only trained ones) and any shape, 1-pixel rows and columns included
+    assert np.array_equal(apply_lut(binary, table), np.take(table, window_codes(binary)))
+
+
 @settings(max_examples=20, deadline=None)
 @given(seed=st.integers(0, 2**16), hidden=st.integers(2, 24))
 def test_any_trained_network_compiles_to_a_table_it_agrees_with(seed, hidden):

@@ -2,7 +2,7 @@
 
 Any trained 9-input binary-window network compiles to a table ``lut[code]`` in {0, 1} for the
 512 window codes (code convention in :mod:`mlauvv.backends.binary`). On a CPU the whole edge
-map is then one vectorised window-code computation plus one ``np.take``.
+map is then a handful of whole-array operations plus one table look-up (:func:`apply_lut`).
 
 LUT file format (``.mem``): optional ``//`` comment lines, then exactly 512 lines each ``0`` or
 ``1``, line ``i`` being the entry of code ``i``. Verilog's ``$readmemb`` reads the same file.
@@ -12,9 +12,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import cv2
 import numpy as np
 
-from mlauvv.backends.binary import N_PATTERNS, all_patterns, window_codes
+from mlauvv.backends.binary import N_PATTERNS, all_patterns, check_binary
 from mlauvv.backends.mlp import EdgeMLP
 from mlauvv.errors import InputError, ModelFileError
 
@@ -38,9 +39,54 @@ def check_lut(lut: np.ndarray, *, source: str = "LUT") -> np.ndarray:
     return np.ascontiguousarray(arr, dtype=np.uint8)
 
 
+_ONES = np.uint64(0x0101010101010101)
+_LOW2 = np.uint64(0x0303030303030303)
+
+
+def _words(buf: np.ndarray, count: int, offset: int) -> np.ndarray:
+    """``count`` uint64 words of ``buf`` starting at byte ``offset`` (a view, may be unaligned)."""
+    return np.frombuffer(buf, np.uint64, count=count, offset=offset)
+
+
 def apply_lut(binary: np.ndarray, lut: np.ndarray) -> np.ndarray:
-    """Edge map by table look-up: ``(H, W)`` uint8 {0,1} -> ``(H, W)`` uint8 {0,1}."""
-    return np.take(lut, window_codes(binary))
+    """Edge map by table look-up: ``(H, W)`` uint8 {0,1} -> ``(H, W)`` uint8 {0,1}.
+
+    Equals ``np.take(lut, window_codes(binary))`` (the tests hold it to that), computed
+    faster: every byte of the replicate-padded image holds one 0/1 pixel, so shifts and ors on
+    uint64 views treat 8 pixels per operation without carries between bytes. The row-major
+    padded buffer is read at offsets 1, 2 (right neighbours) and ``W + 2``, ``2 (W + 2)`` (rows
+    below); the two junk columns per row are dropped at the end. The 9-bit code is split into
+    its top-left bit and an 8-bit rest so that ``cv2.LUT`` (256 entries) does the look-up on a
+    table holding both halves of the 512 entries (bit 0: top-left 0, bit 1: top-left 1); the
+    top-left bit then selects per byte.
+    """
+    b = check_binary(binary)
+    table = lut
+    if (
+        not (isinstance(lut, np.ndarray) and lut.dtype == np.uint8 and lut.shape == (N_PATTERNS,))
+        or lut.max() > 1
+    ):  # the full check only when the cheap one fails
+        table = check_lut(lut)
+    h, w = b.shape
+    s = w + 2
+    m64 = -(-h * s // 8)  # words covering the H * S output positions
+    n64 = m64 + -(-2 * s // 8) + 1  # plus the two rows below
+    buf = np.zeros(8 * n64 + 8, np.uint8)
+    buf[: (h + 2) * s] = cv2.copyMakeBorder(b, 1, 1, 1, 1, cv2.BORDER_REPLICATE).ravel()
+    row3 = _words(buf, n64, 0) << np.uint64(2)  # left, centre, right -> bits 2, 1, 0
+    row3 |= _words(buf, n64, 1) << np.uint64(1)
+    row3 |= _words(buf, n64, 2)
+    top, mid, bot = (_words(row3, m64, k * s) for k in range(3))
+    rest = (top & _LOW2) << np.uint64(6)
+    rest |= mid << np.uint64(3)
+    rest |= bot
+    top_left = (top >> np.uint64(2)) & _ONES
+    pair = table[:256] | (table[256:] << 1)
+    v = cv2.LUT(rest.view(np.uint8), pair).reshape(-1).view(np.uint64)
+    # top-left 1 takes bit 1 (shifted down), else bit 0; bits leaking across bytes are masked
+    out = ((v >> np.uint64(1)) & top_left) | (v & ~top_left)
+    out &= _ONES
+    return np.ascontiguousarray(out.view(np.uint8)[: h * s].reshape(h, s)[:, :w])
 
 
 def save_lut(lut: np.ndarray, path: str | Path, *, comment: str = "") -> Path:
