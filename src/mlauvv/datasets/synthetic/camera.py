@@ -24,6 +24,7 @@ from mlauvv.framework.types import CameraIntrinsics
 
 _DETAIL_GSD = 0.08  # m/px of the detail textures
 _DETAIL_SIZES = (256, 199)  # tile sizes (px); co-prime so the sum repeats only every ~4 km
+_TILED_GSD_RATIO = 2.0  # frame GSD / detail GSD up to which a frame fits the repeated tiles
 
 
 def frame_to_raster_matrix(
@@ -107,6 +108,10 @@ class FrameRenderer:
             self._vignette = self._vignette[..., None]
         trng = np.random.default_rng(detail_seed)
         self._textures = [_detail_texture(trng, n) for n in _DETAIL_SIZES]
+        # warpAffine is ~6x slower with BORDER_WRAP (and any border) than inside the source, so
+        # each tile is repeated to hold a whole frame; frames that do not fit fall back to WRAP.
+        reach = 1.05 * math.hypot(camera.width, camera.height) * _TILED_GSD_RATIO
+        self._tiled = [np.tile(t, (math.ceil(reach / t.shape[0]) + 1,) * 2) for t in self._textures]
         # A bank of sensor noise, cropped at a random offset per frame: far cheaper than fresh draws.
         self._bank = trng.standard_normal((h + 97, w + 131)).astype(np.float32)
 
@@ -122,16 +127,22 @@ class FrameRenderer:
         cam = self.camera
         m = frame_to_raster_matrix(position, heading, cam.gsd(altitude), cam, _DETAIL_GSD, 0.0, 0.0)
         out = np.zeros((cam.height, cam.width), np.float32)
-        for tex in self._textures:
+        w, h = cam.width - 1, cam.height - 1
+        corners = m @ np.array([[0, w, 0, w], [0, 0, h, h], [1, 1, 1, 1]], float)
+        for tex, tiled in zip(self._textures, self._tiled, strict=True):
             n = tex.shape[0]
             mt = m.copy()
-            mt[:, 2] %= n  # wrap-around texture: keep coordinates small for exact fixed-point maths
+            # Periodic texture: shift by whole tiles so that the frame starts in the first tile
+            # (small coordinates also keep warpAffine's fixed-point maths exact).
+            mt[:, 2] -= np.floor(corners.min(axis=1) / n) * n
+            span = corners.max(axis=1) - corners.min(axis=1)
+            fits = bool(np.all(span + n + 1 < tiled.shape[0]))
             out += cv2.warpAffine(
-                tex,
+                tiled if fits else tex,
                 mt,
                 (cam.width, cam.height),
                 flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
-                borderMode=cv2.BORDER_WRAP,
+                borderMode=cv2.BORDER_CONSTANT if fits else cv2.BORDER_WRAP,
             )
         return out * np.float32(1 / math.sqrt(len(self._textures)))
 
