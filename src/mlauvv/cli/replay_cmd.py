@@ -1,0 +1,193 @@
+"""``mlauvv replay`` and ``mlauvv sweep-q``: re-score or re-fuse a recorded run, without vision.
+
+Re-fusion is open loop: the fixes' search windows were placed by the filter that flew, so a
+replay changes how the same measurements are fused, not which measurements were made.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from mlauvv.cli import app, console
+from mlauvv.errors import ConfigError, DataError
+from mlauvv.framework.flyrun import TableRow, navigation_table
+from mlauvv.framework.metrics import ErrorStats
+from mlauvv.framework.qgaussian import check_q
+from mlauvv.framework.recording import RunData, read_run, refuse_run
+
+PARTICLE_FUSERS = ("nextpf", "pf-gauss")
+
+
+def _fmt(v: float, digits: int = 2) -> str:
+    return "-" if math.isnan(v) else f"{v:.{digits}f}"
+
+
+def table3(rows: list[TableRow], title: str) -> Table:
+    """The papers' Table 3 for one run: mean, median and max position error per method."""
+    t = Table(title=title, title_justify="left")
+    for name in ("method", "mean (m)", "median (m)", "max (m)", "RMSE (m)", "frames"):
+        t.add_column(name, justify="left" if name == "method" else "right")
+    for r in rows:
+        s = r.stats
+        t.add_row(r.method, _fmt(s.mean), _fmt(s.median), _fmt(s.max), _fmt(s.rmse), str(s.count))
+    return t
+
+
+def _describe(name: str, params: dict[str, Any], seed: int) -> str:
+    keys = [k for k in ("q", "n_particles") if k in params]
+    inner = ", ".join(f"{k}={params[k]:g}" for k in keys)
+    return f"{name}({inner}) seed {seed}" if inner else f"{name} seed {seed}"
+
+
+def replay_choice(
+    run: RunData, *, fuser: str | None, q: float | None, particles: int | None
+) -> tuple[str, dict[str, Any]]:
+    """Fuser name and full parameters for a replay: the logged ones with the options applied."""
+    name = fuser or run.fuser_name
+    if q is not None:
+        check_q(q)
+        if name == "pf-gauss":  # the Gaussian PF is NExt-PF at q = 1; --q asks for another q
+            name = "nextpf"
+        if name != "nextpf":
+            raise ConfigError(f"replay: --q applies to the 'nextpf' fuser, not {name!r}")
+    if particles is not None and name not in PARTICLE_FUSERS:
+        raise ConfigError(f"replay: --particles applies to particle fusers, not {name!r}")
+    if name == run.fuser_name:
+        params = dict(run.fuser_params)
+    elif name in PARTICLE_FUSERS and run.fuser_name in PARTICLE_FUSERS:
+        # Keep what both particle filters share (particles, noises, resampling) from the log.
+        params = {k: v for k, v in run.fuser_params.items() if k != "q"}
+    else:
+        params = {}
+    if q is not None:
+        params["q"] = float(q)
+    if particles is not None:
+        if particles < 2:
+            raise ConfigError(f"replay: --particles must be >= 2, got {particles}")
+        params["n_particles"] = int(particles)
+    return name, params
+
+
+def _read(path: Path) -> RunData:
+    run = read_run(path)
+    if len(run) == 0:
+        raise DataError(f"replay {path}: the run has no complete frame (empty or cut too early)")
+    return run
+
+
+def _out() -> Console:
+    # Piped into a file the table keeps its width instead of wrapping at 80 columns.
+    return console if console.is_terminal else Console(width=160)
+
+
+@app.command("replay")
+def replay(
+    run_path: Path = typer.Argument(..., help="an MCAP run written by 'mlauvv fly'"),
+    q: float | None = typer.Option(None, "--q", help="re-fuse with NExt-PF at this q in [0, 3)"),
+    particles: int | None = typer.Option(None, "--particles", help="re-fuse with N particles"),
+    fuser: str | None = typer.Option(None, "--fuser", help="re-fuse with this fuser"),
+    seed: int | None = typer.Option(None, "--seed", help="seed of the re-fusion (default: logged)"),
+) -> None:
+    """Recompute the run's error table from the log, or re-fuse its logged measurements."""
+    run = _read(run_path)
+    logged = _describe(run.fuser_name, run.fuser_params, run.seed)
+    extra = {f"fused, logged: {logged}": run.estimate}
+    console.print(f"{run_path}: {len(run)} frames{' (truncated)' if run.truncated else ''}")
+    if any(v is not None for v in (q, particles, fuser, seed)):
+        name, params = replay_choice(run, fuser=fuser, q=q, particles=particles)
+        s = run.seed if seed is None else seed
+        est = refuse_run(run, fuser=name, params=params, seed=s)
+        extra[f"fused, replayed: {_describe(name, params, s)}"] = est
+        if name == run.fuser_name and params == run.fuser_params and s == run.seed:
+            diff = float(np.nanmax(np.abs(est - run.estimate))) if len(est) else 0.0
+            same = np.array_equal(est, run.estimate, equal_nan=True)
+            console.print(
+                "replay reproduces the logged estimates exactly"
+                if same
+                else f"[red]replay differs from the log by up to {diff:.3g} m[/]"
+            )
+    rows = navigation_table(run.flight_log(), extra)
+    _out().print(table3(rows, f"Position error, {run_path.name}"))
+
+
+def sweep(run: RunData, qs: np.ndarray, *, particles: int | None = None) -> np.ndarray:
+    """Mean position error of NExt-PF re-fusions of ``run`` at each q (logged seed)."""
+    if not np.isfinite(run.truth).all(axis=1).any():
+        raise DataError(f"sweep-q {run.path}: the run has no ground truth to score against")
+    out = np.empty(len(qs))
+    for i, q in enumerate(qs):
+        name, params = replay_choice(run, fuser="nextpf", q=float(q), particles=particles)
+        out[i] = ErrorStats.of(refuse_run(run, fuser=name, params=params), run.truth).mean
+    return out
+
+
+def sweep_values(n: int) -> np.ndarray:
+    """``n`` values of q evenly spread over (0, 3) (the midpoints of ``n`` equal cells)."""
+    if n < 1:
+        raise ConfigError(f"sweep-q: --n must be >= 1, got {n}")
+    return 3.0 * (np.arange(n) + 0.5) / n
+
+
+@app.command("sweep-q")
+def sweep_q(
+    run_path: Path = typer.Argument(..., help="an MCAP run written by 'mlauvv fly'"),
+    n: int = typer.Option(100, "--n", help="number of q values over (0, 3)"),
+    particles: int | None = typer.Option(None, "--particles", help="particles (default: logged)"),
+    plot: Path | None = typer.Option(None, "--plot", help="write mean error vs q to this PNG"),
+) -> None:
+    """Sweep NExt-PF's q over (0, 3) on the logged measurements; print q* and plot the curve."""
+    qs = sweep_values(n)
+    run = _read(run_path)
+    errs = sweep(run, qs, particles=particles)
+    at1 = float(sweep(run, np.array([1.0]), particles=particles)[0])
+    if not np.isfinite(errs).any():
+        raise DataError(f"sweep-q {run_path}: no q gave a finite error")
+    best = int(np.nanargmin(errs))
+    q_star, e_star = float(qs[best]), float(errs[best])
+    log = run.flight_log()
+    a = log.arrays()
+    vo, cv = ErrorStats.of(a["vo"], a["truth"]).mean, ErrorStats.of(a["fix"], a["truth"]).mean
+    console.print(f"{run_path}: {len(run)} frames, {n} values of q in (0, 3)")
+    console.print(f"best q* = {q_star:.3f}: mean error {e_star:.3f} m")
+    console.print(f"q = 1 (Gaussian PF): mean error {at1:.3f} m")
+    console.print(
+        f"ratio q*/q=1 {e_star / at1:.3f}; VO alone {_fmt(vo, 3)} m, CV alone {_fmt(cv, 3)} m"
+    )
+    if plot is not None:
+        _plot(plot, qs, errs, q_star, e_star, at1, vo, cv, run_path.name)
+        console.print(f"plot: {plot}")
+
+
+def _plot(path, qs, errs, q_star, e_star, at1, vo, cv, title) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 4.2))
+    ax.plot(qs, errs, "-", color="tab:blue", lw=1.5, label="NExt-PF (replayed)")
+    ax.plot([1.0], [at1], "o", color="tab:gray", label=f"q = 1: {at1:.2f} m")
+    ax.plot(
+        [q_star], [e_star], "*", color="tab:red", ms=12, label=f"q* = {q_star:.2f}: {e_star:.2f} m"
+    )
+    for v, lab, col in ((vo, "VO alone", "tab:orange"), (cv, "CV alone", "tab:green")):
+        if math.isfinite(v):
+            ax.axhline(v, ls=":", color=col, lw=1, label=f"{lab}: {v:.2f} m")
+    ax.set_xlabel("q")
+    ax.set_ylabel("mean position error (m)")
+    ax.set_xlim(0, 3)
+    ax.set_title(f"q sweep, {title}")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(p, dpi=110)
+    plt.close(fig)
