@@ -69,7 +69,7 @@ def _truth(seed: int, cfg: SyntheticConfig, world: World) -> FlightTruth:
     step = cfg.speed * cfg.frame_interval
     path = cfg.trajectory
     if not isinstance(path, Trajectory):
-        path = path(world.scene, step * (cfg.n_frames - 1))
+        path = path(world.scene)
     if step * (cfg.n_frames - 1) > path.length + 1e-6:
         most = int(path.length / step + 1e-9) + 1
         raise ConfigError(

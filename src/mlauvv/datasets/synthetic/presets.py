@@ -10,7 +10,6 @@ so that it meets every land-cover class whatever the seed.
 from __future__ import annotations
 
 import dataclasses
-import itertools
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -30,12 +29,12 @@ class SyntheticConfig:
     """Everything that defines a synthetic flight besides its seed."""
 
     world: WorldConfig = field(default_factory=WorldConfig)
-    trajectory: Trajectory | Callable[[Scene, float], Trajectory] = field(
+    trajectory: Trajectory | Callable[[Scene], Trajectory] = field(
         default_factory=lambda: Trajectory(
             ((325.0, 425.0), (675.0, 425.0), (675.0, 575.0), (325.0, 575.0), (325.0, 760.0))
         )
     )
-    """The path, or a planner ``(scene, length_m) -> Trajectory`` (see :func:`tour`)."""
+    """The path, or a planner ``scene -> Trajectory`` (see :func:`tour`)."""
     n_frames: int = 1443
     speed: float = 3.0
     """Ground speed, m/s."""
@@ -112,8 +111,8 @@ def _footprint_labels(scene: Scene, box_m: float, min_fraction: float) -> np.nda
     return out
 
 
-def tour(scene: Scene, length: float, *, margin: float = 32.0, leg: float = 35.0) -> Trajectory:
-    """A path of at least ``length`` metres through every land-cover class, in the order smooth,
+def tour(scene: Scene, *, margin: float = 32.0, leg: float = 35.0) -> Trajectory:
+    """A path through every land-cover class, in the order smooth,
     building, crossroad, road, about ``leg`` metres apart: found on the footprint label map
     around the crossing nearest the world centre. Waypoints stay ``margin`` metres inside the
     world so that the frame footprints do too."""
@@ -148,18 +147,17 @@ def tour(scene: Scene, length: float, *, margin: float = 32.0, leg: float = 35.0
             way.append(ring[np.argmax(np.hypot(*(ring - way[0]).T))])
     if len(way) < 2:  # no crossing or nothing around it: cross the world
         way = [np.array([lo[0], centre[1]]), np.array([hi[0], centre[1]])]
-    # Rounded turns make the path shorter than its legs: ask for some slack.
-    length = 1.1 * length + 10
-    so_far = sum(math.hypot(*(q - p)) for p, q in itertools.pairwise(way))
-    if so_far < length:  # finish on, then towards open space
-        d = way[-1] - way[-2]
-        ahead = np.clip(way[-1] + d / max(math.hypot(*d), 1e-9) * (length - so_far), lo, hi)
-        if math.hypot(*(ahead - way[-1])) > 1.0:
-            so_far += math.hypot(*(ahead - way[-1]))
-            way.append(ahead)
-    if so_far < length:
-        corners = [np.array([x, y]) for x in (lo[0], hi[0]) for y in (lo[1], hi[1])]
-        way.append(max(corners, key=lambda c: float(np.hypot(*(c - way[-1])))))
+    # Then on to the world's edge and to the farthest corner, so that longer flights fit; the
+    # path does not depend on the flight's length, so a shorter flight is a prefix of a longer.
+    d = way[-1] - way[-2]
+    step = d / max(math.hypot(*d), 1e-9)
+    with np.errstate(divide="ignore"):
+        room = np.where(step > 0, (hi - way[-1]) / step, (lo - way[-1]) / step)
+    ahead = way[-1] + step * float(np.min(room[np.abs(step) > 1e-9]))
+    if math.hypot(*(ahead - way[-1])) > 1.0:
+        way.append(ahead)
+    corners = [np.array([x, y]) for x in (lo[0], hi[0]) for y in (lo[1], hi[1])]
+    way.append(max(corners, key=lambda c: float(np.hypot(*(c - way[-1])))))
     return Trajectory(tuple((float(x), float(y)) for x, y in way))
 
 
