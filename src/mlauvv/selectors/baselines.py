@@ -133,8 +133,9 @@ class RandomSelector(SelectorBase):
     """A uniformly random candidate per frame (the floor any selector must beat).
 
     The draw for a row depends only on ``random_state`` and the row's bytes, so predictions are
-    reproducible and do not depend on batch order. ``predict_proba`` is the true (uniform)
-    probability, hence ``predict`` is not its argmax.
+    reproducible and do not depend on batch order. ``predict_proba`` is one-hot on that draw
+    (given the seed the choice is deterministic), so callers that take ``argmax(proba)`` -- the
+    navigator does -- get the same random choice as ``predict``.
     """
 
     registry_name = "random"
@@ -149,18 +150,24 @@ class RandomSelector(SelectorBase):
         self.seed_ = resolve_seed(self.random_state)
         return self
 
+    def _draws(self, X: np.ndarray) -> np.ndarray:
+        k = len(self.classes_)
+        X = np.ascontiguousarray(X, dtype=np.float64)
+        return np.asarray(
+            [np.random.default_rng([self.seed_, zlib.crc32(row.tobytes())]).integers(k) for row in X],
+            dtype=np.int64,
+        )
+
     def predict_proba(self, X: Any) -> np.ndarray:
+        """One-hot on the row's draw, so that argmax(proba) == predict for every caller."""
         X = self._validate_predict(X)
-        return np.full((X.shape[0], len(self.classes_)), 1.0 / len(self.classes_))
+        p = np.zeros((X.shape[0], len(self.classes_)))
+        p[np.arange(X.shape[0]), self._draws(X)] = 1.0
+        return p
 
     def predict(self, X: Any) -> np.ndarray:
         X = self._validate_predict(X)
-        k = len(self.classes_)
-        X = np.ascontiguousarray(X, dtype=np.float64)
-        draws = [
-            np.random.default_rng([self.seed_, zlib.crc32(row.tobytes())]).integers(k) for row in X
-        ]
-        return self.classes_[np.asarray(draws, dtype=np.int64)]
+        return self.classes_[self._draws(X)]
 
     def _get_state(self) -> dict[str, Any]:
         return {**self._base_state(), "seed": int(self.seed_)}

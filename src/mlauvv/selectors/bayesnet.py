@@ -102,6 +102,13 @@ class BayesNetSelector(SelectorBase):
         """``X`` ``(n, d)`` float64, ``y`` ``(n,)`` class labels (pipeline names)."""
         self._check_params()
         X, y = self._validate_fit(X, y)
+        # pgmpy 1.1 deprecates the estimator names used here (renamed in 1.3, which pyproject
+        # excludes); the warning would repeat on every fit.
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", FutureWarning)
+            return self._fit(X, y)
+
+    def _fit(self, X: np.ndarray, y: np.ndarray) -> BayesNetSelector:
         self.classes_, yi = np.unique(y, return_inverse=True)
         d = X.shape[1]
         self.bin_edges_ = [quantile_edges(X[:, i], self.n_bins) for i in range(d)]

@@ -54,13 +54,17 @@ class SelectorModel:
         """``(n, d)`` features -> ``(n,)`` pipeline names."""
         return np.asarray(self.selector.predict(X))
 
-    def choose(self, image: np.ndarray, *, regs: Registries | None = None) -> str:
-        """The pipeline for one frame: features of ``image`` (uint8 gray/BGR) -> selector."""
+    def extractor(self, *, regs: Registries | None = None):
+        """The :class:`~mlauvv.plugins.features.FeatureSet` of ``feature_spec`` (built once)."""
         if not hasattr(self, "_extractor"):
             from mlauvv.plugins.features import make_features
 
             self._extractor = make_features(self.feature_spec, regs=regs)
-        x = self._extractor.extract(image)
+        return self._extractor
+
+    def choose(self, image: np.ndarray, *, regs: Registries | None = None) -> str:
+        """The pipeline for one frame: features of ``image`` (uint8 gray/BGR) -> selector."""
+        x = self.extractor(regs=regs).extract(image)
         return str(self.predict(x[None, :])[0])
 
 
@@ -206,6 +210,14 @@ def _build(doc: dict[str, Any], regs: Registries, check_pipelines: bool) -> Sele
     crit = doc.get("criteria", {})
     if not isinstance(crit, dict):
         raise ModelFileError("'criteria' must be an object")
+    from mlauvv.plugins.features import make_features
+
+    spec_names = make_features(feats["spec"], regs=regs).feature_names
+    if list(spec_names) != list(names):
+        raise ModelFileError(
+            f"features {feats['spec']!r} give {spec_names} here, but the model was trained on "
+            f"{names}"
+        )
     selector = factory._from_state(params, state)
     classes = [str(c) for c in selector.classes_]
     stray = sorted(set(classes) - set(pipelines))
@@ -225,3 +237,34 @@ def _build(doc: dict[str, Any], regs: Registries, check_pipelines: bool) -> Sele
         class_map=cm,
         criteria=crit,
     )
+
+
+def load_selector(
+    path: str | Path, *, regs: Registries | None = None, check_pipelines: bool = True
+) -> Any:
+    """The fitted selector of a model file, with what a caller needs to run it per frame.
+
+    Returns the selector (``predict(X)`` / ``predict_proba(X)`` on ``(n, d)`` float64 features,
+    ``classes_`` the pipelines it can output) with these attributes added:
+
+    * ``pipelines_``: every pipeline the model was trained among (``classes_`` may be a subset:
+      a pipeline that was best nowhere is never a target);
+    * ``feature_names_`` and ``feature_spec_`` (e.g. ``"stats8"``);
+    * ``features_``: the ready extractor (``extract(gray) -> (d,)``, ``feature_names``);
+    * ``target_`` (``"class"`` / ``"frame"``), ``class_map_`` and ``criteria_``.
+
+    Errors are :class:`ModelFileError` naming the file (see :func:`load_model`).
+    """
+    model = load_model(path, regs=regs, check_pipelines=check_pipelines)
+    sel = model.selector
+    sel.pipelines_ = list(model.pipelines)
+    sel.feature_names_ = list(model.feature_names)
+    sel.feature_spec_ = model.feature_spec
+    try:
+        sel.features_ = model.extractor(regs=regs)
+    except MlauvvError as exc:  # pragma: no cover - _build already built this spec once
+        raise ModelFileError(f"model file {path}: {exc}", path=Path(path)) from exc
+    sel.target_ = model.target
+    sel.class_map_ = model.class_map
+    sel.criteria_ = dict(model.criteria)
+    return sel

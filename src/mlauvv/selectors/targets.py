@@ -116,16 +116,12 @@ def table_frame(table: object) -> pd.DataFrame:
     Accepts a DataFrame, a CSV path, or an object with ``to_dataframe()`` / ``.df``.
     """
     if isinstance(table, str | Path):
-        path = Path(table)
-        if not path.is_file():
-            raise DataError(f"performance table {path}: no such file", path=path)
-        try:
-            df = pd.read_csv(path, keep_default_na=False, na_values={"error_m": ["", "nan", "NaN"]})
-        except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
-            raise DataError(
-                f"performance table {path}: not a readable CSV: {exc}", path=path
-            ) from exc
-        where = str(path)
+        from mlauvv.framework.performance import PerformanceTable
+
+        # The table's own reader: its format (nan, true/false, row checks) stays defined in
+        # one place, and its errors name the file and line.
+        pt = PerformanceTable.load_csv(table)
+        df, where = pd.DataFrame({c: pt.columns[c] for c in pt.columns}), str(table)
     elif isinstance(table, pd.DataFrame):
         df, where = table, "performance table"
     elif isinstance(getattr(table, "columns", None), Mapping):
