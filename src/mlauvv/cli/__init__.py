@@ -37,6 +37,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "mlauvv.cli.select_cmd",
     "mlauvv.cli.replay_cmd",
     "mlauvv.cli.fly_cmd",
+    "mlauvv.cli.demo_cmd",
 )
 
 EXIT_ERROR = 2

@@ -51,6 +51,19 @@ def make_chooser(selector: str | None, table: Path | None = None) -> Any:
     return SelectorChooser.from_model(load_model(path, regs=regs), regs=regs)
 
 
+def describe_chooser(chooser: Any) -> dict[str, Any]:
+    """What picked the pipelines, for the run's metadata."""
+    if isinstance(chooser, FixedChooser):
+        return {"kind": "fixed", "pipeline": chooser.pipeline}
+    sel = getattr(chooser, "selector", None)
+    return {
+        "kind": "selector",
+        "estimator": type(sel).__name__,
+        "params": sel.get_params() if hasattr(sel, "get_params") else {},
+        "candidates": list(chooser.candidates),
+    }
+
+
 def table3(result: FlyResult, title: str) -> Table:
     """Table 3 of the NExt-PF paper for one flight: error statistics per estimator."""
     t = Table(title=title, title_justify="left")
@@ -104,11 +117,6 @@ def fly_and_report(
     show_progress: bool = True,
 ) -> FlyResult:
     """Fly with a progress bar, record to ``out`` when given, print Table 3, plot."""
-    writer = None
-    if out is not None:
-        from mlauvv.framework.recording import RunWriter, run_metadata
-
-        writer = RunWriter(out, metadata=run_metadata(flight, chooser, config))
     with Progress(
         TextColumn("flying"),
         BarColumn(),
@@ -119,17 +127,14 @@ def fly_and_report(
         transient=True,
     ) as bar:
         task = bar.add_task("fly", total=len(flight))
-        try:
-            result = run_fly(
-                flight,
-                chooser,
-                config,
-                on_frame=(lambda frame, step: writer.write_step(frame, step)) if writer else None,
-                progress=lambda _i: bar.advance(task),
-            )
-        finally:
-            if writer is not None:
-                writer.close()
+        result = run_fly(
+            flight,
+            chooser,
+            config,
+            record=out,
+            metadata={"selector": describe_chooser(chooser), "config": config},
+            progress=lambda _i: bar.advance(task),
+        )
     print_result(result, flight)
     if plot is not None:
         plot_trajectory(result.log, plot, title=flight.name, extra=None)

@@ -47,10 +47,11 @@ class FlightLog:
         self.fix.append(step.fix.position if step.fix.valid else nan2)
         if not step.fix.valid:
             self.invalid_reasons[step.fix.reason.split(":")[0]] += 1
-        prev = self.vo[-1] if self.vo else step.estimate
+        prev = self.vo[-1] if self.vo else None
         d = step.vo.position if (step.vo is not None and step.vo.valid) else np.zeros(2)
         # VO alone: dead reckoning from the start; a frame VO could not match adds nothing.
-        self.vo.append(prev + d if self.vo else step.estimate.copy())
+        origin = self.start if self.start is not None else step.estimate
+        self.vo.append(prev + d if self.vo else np.asarray(origin, float).copy())
         self.sigma.append(float(np.sqrt(max(np.trace(step.covariance), 0.0) / 2)))
         self.pipelines.append(step.choice.pipeline)
         self.stage_ms.update(step.stage_ms)
@@ -229,26 +230,43 @@ def frame_rate(flight: Flight) -> float | None:
     return float(1.0 / np.median(dt)) if dt.size else None
 
 
-def run_fly(
-    flight: Flight,
-    chooser: Any,
-    config: FlyConfig,
-    *,
-    on_frame: Callable[[Any, Step], None] | None = None,
-    progress: Callable[[int], None] | None = None,
-) -> FlyResult:
-    """Fly ``flight`` with ``chooser`` picking a pipeline per frame; fuse with ``config``.
-
-    ``on_frame(frame, step)`` is called once per frame (the recorder); ``progress(i)`` after it.
-    """
+def make_navigator(chooser: Any, config: FlyConfig) -> Navigator:
+    """The navigator of ``config`` (plugins from the registries) around ``chooser``."""
     regs = registries()
-    nav = Navigator(
+    return Navigator(
         chooser=chooser,
         vo=regs.vo.create(config.vo),
         fuser=regs.fusers.create(config.fuser, **config.fuser_params()),
         config=config.navigator,
         regs=regs,
     )
+
+
+def run_fly(
+    flight: Flight,
+    chooser: Any,
+    config: FlyConfig,
+    *,
+    record: str | Path | None = None,
+    metadata: dict[str, Any] | None = None,
+    progress: Callable[[int], None] | None = None,
+) -> FlyResult:
+    """Fly ``flight`` with ``chooser`` picking a pipeline per frame; fuse with ``config``.
+
+    ``record``: write the run to this MCAP file (``metadata`` added to the run's own);
+    ``progress(i)`` is called after every frame.
+    """
+    nav = make_navigator(chooser, config)
+    if record is None:
+        return _fly(nav, flight, config, None, progress)
+    from mlauvv.framework.recording import RunWriter, run_metadata
+
+    md = run_metadata(nav, flight, seed=config.seed, **(metadata or {}))
+    with RunWriter(record, metadata=md) as writer:
+        return _fly(nav, flight, config, writer, progress)
+
+
+def _fly(nav: Navigator, flight: Flight, config: FlyConfig, writer, progress) -> FlyResult:
     current: list[Any] = [None]
 
     def frames():
@@ -257,8 +275,10 @@ def run_fly(
             yield f
 
     def hook(step: Step) -> None:
-        if on_frame is not None:
-            on_frame(current[0], step)
+        if writer is not None:
+            i = writer.n_frames
+            start = nav.start_ if i == 0 else None
+            writer.write_step(i, current[0], step, fuser=nav.fuser, start=start)
         if progress is not None:
             progress(step.frame)
 

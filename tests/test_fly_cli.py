@@ -1,0 +1,81 @@
+"""`mlauvv fly`: Table 3 on a flight, the trajectory plot and the MCAP run log."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+from mcap.reader import make_reader
+
+from mlauvv.cli import main
+from mlauvv.cli.fly_cmd import make_chooser
+from mlauvv.errors import ConfigError
+from mlauvv.framework.navigator import FixedChooser
+
+FLIGHT = "synthetic:1:small:20"
+
+
+def test_fly_prints_table3_writes_a_plot_and_an_mcap_that_the_reader_opens(tmp_path, capsys):
+    run = tmp_path / "run.mcap"
+    assert main(["fly", FLIGHT, "--particles", "300", "--out", str(run)]) == 0
+    text = capsys.readouterr().out
+    for row in ("VO alone", "CV alone", "nextpf q=1 (re-fused)", "nextpf q=2.57"):
+        assert row in text
+    assert "frames/s" in text and "real-time factor" in text
+    assert run.with_suffix(".png").stat().st_size > 10_000
+    with open(run, "rb") as fh:
+        reader = make_reader(fh)
+        summary = reader.get_summary()
+        topics = {c.topic for c in summary.channels.values()}
+        assert {"/camera/image", "/measurement/fix", "/measurement/vo"} <= topics
+        md = {m.name: m.metadata for m in reader.iter_metadata()}
+        fixes = [m for _s, c, m in reader.iter_messages(topics=["/measurement/fix"])]
+    assert "mlauvv" in md
+    assert json.loads(md["mlauvv"]["seed"]) == 0
+    assert len(fixes) == 20
+    # Log time is frame time: the small preset's frames are 1 s apart from t = 0.
+    assert [m.log_time for m in fixes[:3]] == [0, 1_000_000_000, 2_000_000_000]
+
+
+def test_single_best_is_chosen_on_a_training_table(tmp_path):
+    from mlauvv.framework.evaluate import evaluate_flight
+    from mlauvv.framework.flightsource import parse_flight_source
+
+    table = evaluate_flight(
+        parse_flight_source("synthetic:0:small:8"),
+        ["none+canny+ncc", "none+sobel+ncc"],
+        n_workers=1,
+    )
+    path = table.save_csv(tmp_path / "t.csv")
+    chooser = make_chooser("single-best", path)
+    assert isinstance(chooser, FixedChooser)
+    assert chooser.pipeline in ("none+canny+ncc", "none+sobel+ncc")
+
+
+@pytest.mark.parametrize(
+    ("argv", "culprit"),
+    [
+        (["--selector", "single-best"], "needs --table"),
+        (["--selector", "no-such-model.json"], "no-such-model.json"),
+        (["--selector", "none+nosuchedge+ncc"], "nosuchedge"),
+        (["--vo", "nosuchvo"], "nosuchvo"),
+        (["--q", "3.5"], "q"),
+        (["--particles", "1"], "n_particles"),
+    ],
+)
+def test_bad_options_give_one_message_naming_the_culprit(argv, culprit, capsys):
+    assert main(["fly", "synthetic:1:small:3", *argv]) == 2
+    err = capsys.readouterr().err
+    assert culprit in err and "Traceback" not in err
+
+
+def test_a_missing_flight_folder_is_named(tmp_path, capsys):
+    assert main(["fly", str(tmp_path / "nowhere")]) == 2
+    assert "nowhere" in capsys.readouterr().err
+
+
+def test_make_chooser_defaults_to_a_fixed_pipeline():
+    chooser = make_chooser(None)
+    assert isinstance(chooser, FixedChooser) and chooser.pipeline.count("+") == 2
+    with pytest.raises(ConfigError):
+        make_chooser("not-a-file-nor-a-pipeline")
