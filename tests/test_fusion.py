@@ -201,3 +201,26 @@ def test_bad_inputs_are_refused():
         _pf(n_particles=1).initialize([0, 0], rng=np.random.default_rng(0))
     with pytest.raises(ConfigError, match="bad parameters"):
         registries().fusers.create("nextpf", particles=10)
+
+
+def test_closed_form_cholesky_matches_numpy_and_refuses_indefinite():
+    from mlauvv.plugins.fusion import _check_cov, _chol2
+
+    rng = np.random.default_rng(7)
+    for _ in range(50):
+        a = rng.normal(size=(2, 2))
+        c = a @ a.T + 1e-3 * np.eye(2)
+        np.testing.assert_allclose(_chol2(c), np.linalg.cholesky(c), rtol=1e-12, atol=1e-14)
+    for bad in ([[1.0, 2.0], [2.0, 1.0]], [[0.0, 0.0], [0.0, 1.0]], [[-1.0, 0.0], [0.0, 1.0]]):
+        assert _chol2(np.array(bad)) is None
+        with pytest.raises(InputError, match="positive definite"):
+            _check_cov(bad, "test")
+
+
+def test_predict_noise_has_the_displacement_covariance_plus_process_noise():
+    f = _pf(n_particles=20000, process_noise=0.5)
+    f.initialize([0, 0], np.eye(2) * 1e-6, rng=np.random.default_rng(0))
+    cov = np.array([[4.0, 1.5], [1.5, 2.0]])
+    f.predict(Measurement(position=[3.0, -1.0], covariance=cov, kind="displacement"))
+    np.testing.assert_allclose(f.particles_.mean(axis=0), [3.0, -1.0], atol=0.05)
+    np.testing.assert_allclose(np.cov(f.particles_.T), cov + 0.25 * np.eye(2), rtol=0.05)

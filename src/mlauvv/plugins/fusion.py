@@ -86,12 +86,26 @@ class FusionEstimate:
         )
 
 
+def _chol2(c: np.ndarray) -> np.ndarray | None:
+    """Lower Cholesky factor of a symmetric 2x2 matrix, None unless positive definite.
+
+    Closed form: ``np.linalg.cholesky`` costs more than the rest of a 1,000-particle predict.
+    """
+    a, b, d = float(c[0, 0]), float(c[1, 0]), float(c[1, 1])
+    if not (a > 0 and a * d - b * b > 0):
+        return None
+    l00 = math.sqrt(a)
+    l10 = b / l00
+    return np.array([[l00, 0.0], [l10, math.sqrt(d - l10 * l10)]])
+
+
 def _check_cov(cov: Any, what: str) -> np.ndarray:
     c = np.asarray(cov, dtype=float)
     if c.shape != (2, 2) or not np.all(np.isfinite(c)):
         raise InputError(f"{what}: covariance must be a finite 2x2 array, got {c.shape}")
     c = 0.5 * (c + c.T)
-    if np.linalg.eigvalsh(c).min() <= 0:
+    # Symmetric 2x2: positive definite iff the leading entry and the determinant are > 0.
+    if not (c[0, 0] > 0 and c[0, 0] * c[1, 1] - c[0, 1] * c[1, 0] > 0):
         raise InputError(f"{what}: covariance must be positive definite, got {c.tolist()}")
     return c
 
@@ -231,7 +245,7 @@ class NextPF(FuserBase):
 
     def _seed(self, pos: np.ndarray, cov: np.ndarray) -> None:
         m = int(self.n_particles)
-        chol = np.linalg.cholesky(cov)
+        chol = _chol2(cov)
         self.particles_ = pos + self.rng_.standard_normal((m, 2)) @ chol.T
         self.logw_ = np.full(m, -math.log(m))
 
@@ -246,8 +260,9 @@ class NextPF(FuserBase):
             cov = np.eye(2) * float(self.process_noise) ** 2
             if displacement.covariance is not None:
                 cov = cov + displacement.covariance
-            if cov[0, 0] > 0 and np.linalg.det(cov) > 0:
-                noise = noise @ np.linalg.cholesky(cov).T
+            chol = _chol2(cov)
+            if chol is not None:
+                noise = noise @ chol.T
             else:  # process_noise = 0 and no VO covariance: move rigidly
                 noise = noise * 0.0
             self.particles_ += displacement.position + noise
