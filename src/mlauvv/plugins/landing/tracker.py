@@ -44,6 +44,8 @@ class KnnNeurons:
         self.memory = np.zeros((n_neurons, vector_bytes), np.uint8)
         self.used = np.zeros(n_neurons, bool)
         self.last_hit = np.zeros(n_neurons, np.int64)
+        self.view_scale = np.ones(n_neurons)
+        """Size of each stored view relative to the tracked box (a 0.92 view is 8 % smaller)."""
         self.clock = 0
 
     def distances(self, vectors: np.ndarray) -> np.ndarray:
@@ -70,11 +72,13 @@ class KnnNeurons:
         self.clock += 1
         self.last_hit[neuron] = self.clock
 
-    def learn(self, vector: np.ndarray) -> int:
-        """Store ``vector`` in a free neuron, else over the least recently matched one."""
+    def learn(self, vector: np.ndarray, scale: float = 1.0) -> int:
+        """Store ``vector`` (a view ``scale`` times the tracked box) in a free neuron, else over
+        the least recently matched one."""
         free = np.flatnonzero(~self.used)
         k = int(free[0]) if len(free) else int(np.argmin(self.last_hit))
         self.memory[k] = vector
+        self.view_scale[k] = scale
         self.used[k] = True
         self.touch(k)
         return k
@@ -82,6 +86,7 @@ class KnnNeurons:
     def clear(self) -> None:
         self.used[:] = False
         self.last_hit[:] = 0
+        self.view_scale[:] = 1.0
 
 
 def _standardise(block: np.ndarray) -> np.ndarray:
@@ -198,25 +203,18 @@ class KnnTracker(Algorithm):
         return TrackResult(box, True, 0, self.threshold_units(), learned=True)
 
     def _learn_around(self, feats: BoxFeatures, box: Box) -> None:
-        x, y, w, h = box
-        d = max(1, w // 20)
-        jitters = [
-            (0, 0, 1.0),
-            (d, 0, 1.0),
-            (-d, 0, 1.0),
-            (0, d, 1.0),
-            (0, -d, 1.0),
-            (0, 0, 1.05),
-            (0, 0, 0.95),
-            (d, d, 1.0),
-        ]
-        cands = []
-        for dx, dy, s in jitters[: self.n_neurons]:
-            nw, nh = max(2, round(w * s)), max(2, round(h * s))
-            cands.append((x + dx + (w - nw) // 2, y + dy + (h - nh) // 2, nw, nh))
-        cands = _inside(np.array(cands), feats.shape)
-        for v in feats.vectors(cands if len(cands) else np.array([box])):
-            self.neurons_.learn(v)
+        # Scaled views only, symmetric about the centre: shifted views would let a shifted box
+        # match exactly and the track drift by that shift. Half the neurons stay free for the
+        # incremental learning during the descent.
+        # Each neuron remembers its view's scale, so a match on a smaller view still gives the
+        # size of the tracked box (otherwise the views would make the scale unobservable).
+        scales = np.array((1.0, 0.96, 1.04, 0.92)[: max(1, self.n_neurons // 2)])
+        cands = np.array([scaled_box(box, s) for s in scales])
+        ok = inside_boxes(cands, feats.shape, mask=True)
+        if not ok.any():
+            cands, scales, ok = np.array([box]), np.ones(1), np.ones(1, bool)
+        for v, s in zip(feats.vectors(cands[ok]), scales[ok], strict=True):
+            self.neurons_.learn(v, float(s))
 
     def track(
         self, image: np.ndarray, box: Box | None = None, *, scale_hint: float | None = None
@@ -258,10 +256,12 @@ class KnnTracker(Algorithm):
                 )
             best, dist, neuron = wide, wdist, wneuron
         self.neurons_.touch(int(neuron))
+        view = float(self.neurons_.view_scale[neuron])
         learned = False
         if dist > self.learn_fraction * thr:
-            self.neurons_.learn(feats.vectors(np.array([best]))[0])
+            self.neurons_.learn(feats.vectors(np.array([best]))[0], view)
             learned = True
+        best = clip_box(scaled_box(best, 1.0 / view), gray.shape)
         self._box = best
         recentred = False
         limit = self.max_box_fraction * min(gray.shape)
@@ -294,7 +294,7 @@ class KnnTracker(Algorithm):
             cands = np.column_stack(
                 [x + ox + (w - nw[si]) // 2, y + oy + (h - nh[si]) // 2, nw[si], nh[si]]
             )
-            cands = _inside(cands, feats.shape)
+            cands = inside_boxes(cands, feats.shape)
             if len(cands) == 0:
                 return best, best_d, best_n
             d, n = self.neurons_.nearest(feats.vectors(cands))
@@ -306,15 +306,31 @@ class KnnTracker(Algorithm):
         """``(distance int64 (m,), accepted bool (m,))`` of boxes (m, 4) inside ``image``."""
         gray = as_gray(image, name="tracker image")
         boxes = np.asarray(boxes, dtype=int).reshape(-1, 4)
-        if len(_inside(boxes, gray.shape)) != len(boxes):
+        if len(inside_boxes(boxes, gray.shape)) != len(boxes):
             raise InputError("tracker.classify: every box must lie inside the image")
         d, _ = self.neurons_.nearest(BoxFeatures(gray, self._grid()).vectors(boxes))
         return d, d <= self.threshold_units()
 
 
-def _inside(boxes: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+def scaled_box(box, s: float) -> Box:
+    """``box`` scaled by ``s`` about its centre (at least 2 px a side)."""
+    x, y, w, h = box
+    nw, nh = max(2, round(w * s)), max(2, round(h * s))
+    return (round(x + w / 2 - nw / 2), round(y + h / 2 - nh / 2), nw, nh)
+
+
+def clip_box(box, shape: tuple[int, int]) -> Box:
+    """The part of ``box`` inside an image of ``shape`` (H, W)."""
+    x0, y0 = max(0, box[0]), max(0, box[1])
+    x1, y1 = min(shape[1], box[0] + box[2]), min(shape[0], box[1] + box[3])
+    return (int(x0), int(y0), int(max(2, x1 - x0)), int(max(2, y1 - y0)))
+
+
+def inside_boxes(boxes: np.ndarray, shape: tuple[int, int], *, mask: bool = False) -> np.ndarray:
+    """The boxes (m, 4) wholly inside an image of ``shape``; with ``mask``, the bool mask."""
+    boxes = np.asarray(boxes).reshape(-1, 4)
     if len(boxes) == 0:
-        return boxes.reshape(0, 4)
+        return np.zeros(0, bool) if mask else boxes
     ok = (boxes[:, 0] >= 0) & (boxes[:, 1] >= 0) & (boxes[:, 2] >= 2) & (boxes[:, 3] >= 2)
     ok &= (boxes[:, 0] + boxes[:, 2] <= shape[1]) & (boxes[:, 1] + boxes[:, 3] <= shape[0])
-    return boxes[ok]
+    return ok if mask else boxes[ok]
