@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import glob as globlib
 import math
+import os
 import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -227,10 +228,12 @@ def _manifest_path(root: Path, out: str | Path | None) -> Path:
 
 def _rel(p: Path, base: Path) -> str:
     # Relative inside the manifest's folder (the folder can move); absolute elsewhere.
+    # Symlinks are kept (not resolved): a folder of links to the data is still relative.
+    p, base = Path(os.path.abspath(p)), Path(os.path.abspath(base))
     try:
-        return p.resolve().relative_to(base.resolve()).as_posix()
+        return p.relative_to(base).as_posix()
     except ValueError:
-        return p.resolve().as_posix()
+        return p.as_posix()
 
 
 def _user_path(root: Path, given: str | Path, what: str) -> Path:
