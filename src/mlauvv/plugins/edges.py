@@ -43,6 +43,16 @@ class SobelEdges(Algorithm):
         return (mag > thr).astype(np.uint8)
 
 
+def gray_median(gray: np.ndarray) -> float:
+    """``np.median`` of a uint8 image from its histogram (exact, and ~10x faster: the sort that
+    ``np.median`` does was a quarter of a 288x360 Canny pipeline's cost)."""
+    cum = np.cumsum(cv2.calcHist([gray], [0], None, [256], [0, 256]).ravel().astype(np.int64))
+    n = int(cum[-1])
+    lo = int(np.searchsorted(cum, (n - 1) // 2, side="right"))
+    hi = int(np.searchsorted(cum, n // 2, side="right"))
+    return (lo + hi) / 2.0
+
+
 class CannyEdges(Algorithm):
     """Canny edges with hysteresis thresholds ``low``/``high``.
 
@@ -58,7 +68,7 @@ class CannyEdges(Algorithm):
     def extract(self, image: np.ndarray) -> np.ndarray:
         gray = as_gray(image, name="edges 'canny' input")
         if self.low is None or self.high is None:
-            med = float(np.median(gray))
+            med = gray_median(gray)
             low = max(0.0, (1.0 - self.sigma) * med) if self.low is None else float(self.low)
             high = min(255.0, (1.0 + self.sigma) * med) if self.high is None else float(self.high)
             high = max(high, low + 1.0)

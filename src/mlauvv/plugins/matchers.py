@@ -269,9 +269,12 @@ class PhaseMatcher(_SurfaceMatcher):
         fs = cv2.dft(sp, flags=cv2.DFT_COMPLEX_OUTPUT)
         ft = cv2.dft(tp, flags=cv2.DFT_COMPLEX_OUTPUT)
         cross = cv2.mulSpectrums(fs, ft, 0, conjB=True)
-        mag = cv2.magnitude(cross[..., 0], cross[..., 1])
+        # Whiten in place through a complex view: slicing re/im planes for cv2.magnitude and
+        # broadcasting the division over them cost more than the three DFTs together.
+        c = cross.view(np.complex64)[..., 0]
+        mag = np.abs(c)
         mag += self.eps * float(mag.max()) + 1e-30
-        cross /= mag[..., None]
+        c /= mag
         corr = cv2.idft(cross, flags=cv2.DFT_REAL_OUTPUT | cv2.DFT_SCALE)
         return corr[: big_h - h + 1, : big_w - w + 1].copy(), None
 
