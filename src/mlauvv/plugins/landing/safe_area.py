@@ -53,7 +53,7 @@ class SafeAreaDetector(Algorithm):
         *,
         footprint_m: float = 0.5,
         margin_m: float = 0.25,
-        max_residual_m: float = 0.03,
+        max_residual_m: float = 0.08,
         max_slope_deg: float = 5.0,
         max_outlier_fraction: float = 0.1,
         plane_threshold_px: float = 0.25,
