@@ -226,14 +226,16 @@ def _make_loader(*, gray: bool) -> Callable[[FrameRecord], np.ndarray]:
 def check_frames(
     flight: Flight, *, progress: Callable[[int, int], None] | None = None
 ) -> list[tuple[int, int]]:
-    """Check every frame's header: readable, and of its camera's size. Returns the sizes.
+    """Check every frame's header and end: readable, complete, of its camera's size.
 
-    Raises :class:`ImageReadError` naming the first bad frame file.
+    Returns the sizes. Raises :class:`ImageReadError` naming the first bad frame file. Pixels
+    are not decoded (fast); a file corrupt inside is found when its frame is read.
     """
     sizes = []
     n = len(flight.records)
     for i, rec in enumerate(flight.records):
         w, h = image_size(rec.source)
+        _check_tail(Path(rec.source))
         if (w, h) != (rec.camera.width, rec.camera.height):
             raise ImageReadError(
                 f"frame {rec.index} ({rec.source}) is {w}x{h} but the manifest says "
@@ -244,6 +246,19 @@ def check_frames(
         if progress is not None:
             progress(i + 1, n)
     return sizes
+
+
+def _check_tail(path: Path) -> None:
+    # A file cut short keeps a valid header; its end marker tells (JPEG EOI, PNG IEND chunk)
+    # without decoding the pixels.
+    tails = {".jpg": b"\xff\xd9", ".jpeg": b"\xff\xd9", ".png": b"IEND"}
+    marker = tails.get(path.suffix.lower())
+    if marker is None:
+        return
+    with path.open("rb") as fh:
+        fh.seek(max(0, path.stat().st_size - 16))
+        if marker not in fh.read():
+            raise ImageReadError(f"image file is truncated: {path}", path=path)
 
 
 def _reference(m: Manifest) -> ReferenceMap | None:
