@@ -79,11 +79,22 @@ def render_command(
     force: bool = typer.Option(False, "--force", help="Replace a flight already in --out."),
 ) -> None:
     """Render a synthetic flight (world, reference, frames, truth) into a flight folder."""
-    from mlauvv.datasets.folder import write_flight_folder
+    from mlauvv.datasets.folder import IMAGE_FORMATS, write_flight_folder
+    from mlauvv.datasets.manifest import MANIFEST_NAME
     from mlauvv.datasets.synthetic import render_flight
+    from mlauvv.errors import ConfigError, DataError
     from mlauvv.framework.types import LAND_COVER_CLASSES
 
-    # Validate before the slow part so that a bad option costs nothing.
+    # Refuse bad options before the slow part (painting the world) rather than after it.
+    if image_format.lower().lstrip(".") not in IMAGE_FORMATS:
+        raise ConfigError(
+            f"unknown image format {image_format!r}; valid: {', '.join(IMAGE_FORMATS)}"
+        )
+    if (out / MANIFEST_NAME).exists() and not force:
+        raise DataError(
+            f"{out} already holds a flight ({MANIFEST_NAME}); pass --force to replace it",
+            path=out / MANIFEST_NAME,
+        )
     flight = render_flight(seed=seed, n_frames=frames, preset=preset)
     with console.status("painting the world and the reference"):
         _ = flight.reference
