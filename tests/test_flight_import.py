@@ -146,6 +146,24 @@ def test_latitude_longitude_columns_become_utm_of_their_zone(tmp_path, rng):
     assert pos[0] == pytest.approx((306179.301, 4545166.96), abs=0.01)
 
 
+def test_utm_of_another_zone_is_converted_from_latitude_longitude_or_refused(tmp_path, rng):
+    text = (
+        "file,time,lat,lon,utm_epsg,utm_e,utm_n,rel_alt\n"
+        "img_00.png,0,41.0346708,-83.3057253,32616,811111.0,4550000.0,60\n"
+        "img_01.png,1,41.0347606,-83.3054654,32616,811133.0,4550010.0,60\n"
+    )
+    d = synthetic_folder(tmp_path, rng, n=2, csv_text=text)
+    res = import_flight(d, crs="EPSG:32617", calibrate_pairs=0)  # the flight's zone wins
+    assert res.flight.records[0].position == pytest.approx((306179.301, 4545166.96), abs=0.01)
+    assert res.notes["positions"] == "latitude/longitude converted to EPSG:32617"
+    (d / "gps.csv").write_text(text.replace("41.0347606,-83.3054654", ","))
+    with pytest.raises(
+        DataError,
+        match=r"gps\.csv line 3: position is in EPSG:32616 but the flight is in EPSG:32617",
+    ):
+        import_flight(d, crs="EPSG:32617", calibrate_pairs=0, force=True)
+
+
 def test_utm_zone_rules_and_the_inverse_projection_round_trip():
     assert utm_zone(41.03, -83.30) == 17 and utm_zone(46.84, -91.99) == 15
     assert utm_zone(60.0, 5.0) == 32 and utm_zone(78.0, 15.0) == 33  # Norway, Svalbard
@@ -309,6 +327,20 @@ def test_brighton_imports_without_a_reference(data_dir, tmp_path, capsys):
     assert flight.records[5].position == (rows[5].easting, rows[5].northing)
     assert main(["flight", "info", str(tmp_path)]) == 0
     assert "reference" in capsys.readouterr().out
+
+
+def test_seneca_exif_gps_matches_the_utm_of_its_csv(data_dir, tmp_path):
+    # The CSV's UTM columns were computed by PROJ: utm.py must agree to well under a centimetre.
+    seneca = data_dir / "seneca"
+    names = [f"IMG_{i:04d}.jpg" for i in range(470, 474)]
+    link_copy(seneca / "frames_900", tmp_path / "exif", names)
+    res = import_flight(tmp_path / "exif", altitude=60.0, calibrate_pairs=0)
+    assert res.notes["pose_source"] == "EXIF GPS of the frames"
+    rows = {r.file: r for r in read_gps_csv(seneca / "frames_gps.csv")[0]}
+    for rec in res.flight.records:
+        row = rows[rec.name + ".jpg"]
+        assert rec.position == pytest.approx((row.easting, row.northing), abs=0.005)
+    assert res.flight.records[0].camera.fx == pytest.approx(4.3 / 6.17 * 900)
 
 
 def test_default_import_writes_beside_the_data(data_dir, tmp_path):

@@ -152,7 +152,8 @@ def import_flight(
         [r.yaw for r in rows], yaw_label, positions, motion
     )
     if heading_source is not None and corr is None:
-        warn(f"headings are the {heading_source}: no frame pair could be registered")
+        why = "--calibrate-pairs 0" if calibrate_pairs <= 0 else "no frame pair could be registered"
+        warn(f"headings are the {heading_source}: {why}")
     elif corr is not None and rows[0].yaw is not None and corr.quarter_turns.any():
         warn(
             f"image motion disagrees with {yaw_label} by quarter turns on "
