@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import functools
+from collections.abc import Sequence
 
 import cv2
 import numpy as np
@@ -13,12 +14,33 @@ from mlauvv.framework.types import CameraIntrinsics
 SMALL_CAMERA = CameraIntrinsics(fx=275.0, fy=275.0, cx=159.5, cy=119.5, width=320, height=240)
 
 
-@functools.cache
-def small_descent(seed: int = 0, n_frames: int = 8, baseline: float = 0.1) -> StereoDescent:
-    return render_descent(seed=seed, n_frames=n_frames, camera=SMALL_CAMERA, baseline=baseline)
+class CachedDescent(Sequence):
+    """A descent whose frames are rendered once per test session."""
+
+    def __init__(self, descent: StereoDescent):
+        self.descent = descent
+        self.scene = descent.scene
+        self._frames: dict[int, object] = {}
+
+    def __len__(self) -> int:
+        return len(self.descent)
+
+    def __getitem__(self, i):
+        if i not in self._frames:
+            self._frames[i] = self.descent[i]
+        return self._frames[i]
 
 
 @functools.cache
+def small_descent(seed: int = 0, n_frames: int = 8, baseline: float = 0.1) -> CachedDescent:
+    """A 320x240 descent from 6 m to 0.6 m on a 4 cm height grid (about 0.3 s a frame)."""
+    return CachedDescent(
+        render_descent(
+            seed=seed, n_frames=n_frames, camera=SMALL_CAMERA, baseline=baseline, cell=0.04
+        )
+    )
+
+
 def small_frame(seed: int, index: int, n_frames: int = 8):
     return small_descent(seed, n_frames)[index]
 

@@ -55,8 +55,8 @@ def test_a_larger_footprint_gives_larger_boxes():
 
 def test_boxes_on_synthetic_descents_are_truly_safe():
     hits = total = 0
-    for seed in (0, 3):
-        for index in (0, 2):
+    for seed in (0,):
+        for index in (0, 2, 4):
             f = small_descent(seed, 8)[index]
             rig = StereoRig(f.camera, f.baseline)
             for c in SafeAreaDetector().detect(f.left, f.right, rig=rig, attitude=f.attitude):
@@ -64,7 +64,7 @@ def test_boxes_on_synthetic_descents_are_truly_safe():
                 # The ground-truth mask is true where the footprint + margin centred there is safe.
                 hits += bool(f.safe[y + h // 2, x + w // 2])
                 total += 1
-    assert total >= 10
+    assert total >= 10  # 5 boxes at 6 m and 3.3 m, at least one at 1.8 m
     assert hits / total >= 0.85
 
 

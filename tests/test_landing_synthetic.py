@@ -5,15 +5,15 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from landing_helpers import SMALL_CAMERA, small_descent
+from landing_helpers import SMALL_CAMERA, small_descent, small_frame
 from mlauvv.datasets.synthetic_stereo import make_scene, render_descent, truth_at
 from mlauvv.errors import ConfigError
 
 
 def test_descent_is_deterministic_per_seed():
-    a = render_descent(seed=5, n_frames=3, camera=SMALL_CAMERA)[1]
-    b = render_descent(seed=5, n_frames=3, camera=SMALL_CAMERA)[1]
-    c = render_descent(seed=6, n_frames=3, camera=SMALL_CAMERA)[1]
+    a = small_frame(0, 1)
+    b = render_descent(seed=0, n_frames=8, camera=SMALL_CAMERA, cell=0.04)[1]
+    c = small_frame(3, 1)
     np.testing.assert_array_equal(a.left, b.left)
     np.testing.assert_array_equal(a.right, b.right)
     assert not np.array_equal(a.left, c.left)
@@ -21,7 +21,7 @@ def test_descent_is_deterministic_per_seed():
 
 def test_descent_heights_range_and_truth_are_consistent():
     d = small_descent(0, 8)
-    heights = [f.target_height for f in d]
+    heights = list(d.descent.heights - d.scene.target_z)
     assert heights[0] == pytest.approx(6.0) and heights[-1] == pytest.approx(0.6)
     assert all(np.diff(heights) < 0)
     for f in (d[0], d[7]):
@@ -44,7 +44,7 @@ def test_the_right_view_is_the_left_shifted_by_fb_over_z():
 
 
 def test_the_safe_mask_holds_the_pad_and_excludes_obstacles():
-    scene = make_scene(np.random.default_rng(2))
+    scene = make_scene(np.random.default_rng(2), cell=0.04)
     n = scene.height.shape[0]
     assert scene.safe[n // 2, n // 2]  # the target pad's centre
     ground = np.percentile(scene.height, 10)
@@ -58,4 +58,4 @@ def test_bad_descent_parameters_are_refused():
     with pytest.raises(ConfigError, match="end_height"):
         render_descent(seed=0, n_frames=3, start_height=1.0, end_height=2.0)
     with pytest.raises(ConfigError, match="baseline"):
-        render_descent(seed=0, n_frames=2, camera=SMALL_CAMERA, baseline=-0.1)[0]
+        render_descent(seed=0, n_frames=2, camera=SMALL_CAMERA, baseline=-0.1)

@@ -353,7 +353,8 @@ class StereoDescent(Sequence[StereoFrame]):
     The left camera moves on a straight line from ``start_height`` m, ``offset`` m away from the
     target horizontally, to ``end_height`` m above it; heights shrink geometrically (constant
     relative approach speed, as a controller landing on a distance estimate would fly).
-    Attitude wobbles by up to ``tilt_deg``.
+    Attitude wobbles by up to ``tilt_deg``. ``cell`` is the height-map resolution (m); the
+    texture is continuous, so a coarser grid only coarsens obstacle edges (tests use 0.04).
     """
 
     def __init__(
@@ -368,15 +369,18 @@ class StereoDescent(Sequence[StereoFrame]):
         offset: float = 1.5,
         tilt_deg: float = 3.0,
         fps: float = 10.0,
+        cell: float = 0.02,
     ) -> None:
         if n_frames < 1:
             raise ConfigError(f"synthetic descent: n_frames must be >= 1, got {n_frames}")
         if not (0 < end_height <= start_height):
             raise ConfigError("synthetic descent: need 0 < end_height <= start_height")
+        if not (baseline > 0 and math.isfinite(baseline)):
+            raise ConfigError(f"synthetic descent: baseline must be positive, got {baseline!r}")
         self.seed, self.n_frames, self.baseline, self.camera = seed, n_frames, baseline, camera
         self.fps = fps
         rng = np.random.default_rng(seed)
-        self.scene = make_scene(rng)
+        self.scene = make_scene(rng, cell=cell)
         ang = rng.uniform(0, 2 * math.pi)
         frac = (
             np.geomspace(start_height, end_height, n_frames)
