@@ -1,7 +1,8 @@
 """Named configurations of synthetic flights, and keyword overrides of them.
 
 ``default`` follows the papers' RMAX flight: 1,443 frames over ~1 km at 3 m/s from 60 m,
-288x360 frames at 0.12 m/px (fx = 500 px), a 1 km² world whose reference is 0.5 m/px. Its
+288x360 frames at 0.12 m/px (fx = 500 px), a 1 km² world whose reference is 0.5 m/px; the
+path's shape is fixed and :class:`Placed` moves it to where it sees every land-cover class. Its
 frame interval is 1000 m / 3 m/s / 1442 ≈ 0.231 s (about 4.3 frames/s). ``small`` is a 48-frame
 flight over a 300x240 m world for tests and demos; its path is planned on the scene (:func:`tour`)
 so that it meets every land-cover class whatever the seed.
@@ -30,8 +31,10 @@ class SyntheticConfig:
 
     world: WorldConfig = field(default_factory=WorldConfig)
     trajectory: Trajectory | Callable[[Scene], Trajectory] = field(
-        default_factory=lambda: Trajectory(
-            ((325.0, 425.0), (675.0, 425.0), (675.0, 575.0), (325.0, 575.0), (325.0, 760.0))
+        default_factory=lambda: Placed(
+            Trajectory(
+                ((325.0, 425.0), (675.0, 425.0), (675.0, 575.0), (325.0, 575.0), (325.0, 760.0))
+            )
         )
     )
     """The path, or a planner ``scene -> Trajectory`` (see :func:`tour`)."""
@@ -111,6 +114,59 @@ def _footprint_labels(scene: Scene, box_m: float, min_fraction: float) -> np.nda
     return out
 
 
+@dataclass(frozen=True)
+class Placed:
+    """A planner that keeps a path's shape and moves it (by whole ``step_m`` up to ``search_m``
+    metres east and north) to where its frames see every land-cover class best.
+
+    Fixed waypoints fall on a random world; without this, a seed's roads may miss the path's
+    crossroads altogether. The score is the sum over classes of ``min(share / target, 1)``,
+    with shares from a footprint label map sampled along the path; ties go to the smallest
+    move. Waypoints stay ``margin`` metres inside the world.
+    """
+
+    path: Trajectory
+    search_m: float = 160.0
+    step_m: float = 10.0
+    margin: float = 32.0
+    targets: tuple[float, float, float, float] = (0.12, 0.06, 0.15, 0.35)
+    """Wanted share of building, crossroad, road, smooth frames."""
+
+    def __call__(self, scene: Scene) -> Trajectory:
+        cfg = scene.config
+        codes = _footprint_labels(scene, 30.0, 0.03)
+        pts = np.asarray(self.path.waypoints, float)
+        line, _ = self.path.sample(np.linspace(0, self.path.length, 400))
+        k = int(self.search_m // self.step_m)
+        moves = np.arange(-k, k + 1) * self.step_m
+        dx, dy = (m.ravel() for m in np.meshgrid(moves, moves))
+        ok = (
+            (pts[:, 0].min() + dx >= self.margin)
+            & (pts[:, 0].max() + dx <= cfg.width_m - self.margin)
+            & (pts[:, 1].min() + dy >= self.margin)
+            & (pts[:, 1].max() + dy <= cfg.height_m - self.margin)
+        )
+        if not ok.any():
+            return self.path
+        dx, dy = dx[ok], dy[ok]
+        h, w = codes.shape
+        col = np.clip((line[None, :, 0] + dx[:, None]).astype(int), 0, w - 1)
+        row = np.clip((cfg.height_m - line[None, :, 1] - dy[:, None]).astype(int), 0, h - 1)
+        seen = codes[row, col]
+        score = np.zeros(len(dx))
+        for name, target in zip(
+            ("building", "crossroad", "road", "smooth"), self.targets, strict=True
+        ):
+            share = np.mean(seen == LABEL_CODES[name], axis=1)
+            score += np.minimum(share / target, 1.0)
+        score -= 1e-6 * np.hypot(dx, dy)  # ties: the smallest move
+        best = int(np.argmax(score))
+        return Trajectory(
+            tuple((float(x + dx[best]), float(y + dy[best])) for x, y in pts),
+            self.path.turn_radius,
+        )
+
+
 def tour(scene: Scene, *, margin: float = 32.0, leg: float = 35.0) -> Trajectory:
     """A path through every land-cover class, in the order smooth,
     building, crossroad, road, about ``leg`` metres apart: found on the footprint label map
@@ -177,7 +233,7 @@ PRESETS: dict[str, Any] = {
     "default": SyntheticConfig,
     "small": _small,
     "straight": lambda: SyntheticConfig(
-        trajectory=straight((100.0, 500.0), 90.0, 800.0), n_frames=267, frame_interval=1.0
+        trajectory=Placed(straight((100.0, 500.0), 90.0, 800.0)), n_frames=267, frame_interval=1.0
     ),
     "lawnmower": lambda: SyntheticConfig(
         trajectory=lawnmower((150.0, 150.0), 700.0, 30.0, 8), n_frames=1900, frame_interval=1.0
