@@ -66,7 +66,9 @@ def main() -> None:
         ms = float(np.median(ts))
         print(f"{name:<24} {ms:9.3f} {ms / ref:8.2f}")
     s8 = float(np.median(per_op["stats8"]))
-    print(f"stats8 target: well under 2 ms per frame -> {'met' if s8 < 1.0 else 'NOT met'} ({s8:.3f} ms)")
+    print(
+        f"stats8 target: well under 2 ms per frame -> {'met' if s8 < 1.0 else 'NOT met'} ({s8:.3f} ms)"
+    )
 
 
 if __name__ == "__main__":

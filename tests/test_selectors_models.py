@@ -19,6 +19,7 @@ from mlauvv.selectors.baselines import OracleSelector, RandomSelector, SingleBes
 from mlauvv.selectors.bayesnet import BayesNetSelector, discretise, quantile_edges
 from mlauvv.selectors.dag_ga import DagGA, crossover, is_acyclic, mutate, random_dag, reaches
 from mlauvv.selectors.mlp import MLPSelector
+from mlauvv.selectors.scores import DiscreteScore
 from mlauvv.selectors.targets import SelectionData, make_targets
 from selection_helpers import BEST, make_problem
 
@@ -215,3 +216,38 @@ def test_nan_features_are_refused_naming_the_row(problem):
     sel = MLPSelector(max_iter=50).fit(d.X, y)
     with pytest.raises(InputError, match="NaN"):
         sel.predict(X)
+
+
+# -- structure scores ------------------------------------------------------------------------
+def _coded(seed=0, n=300):
+    rng = np.random.default_rng(seed)
+    a, b = rng.integers(0, 3, n), rng.integers(0, 4, n)
+    c = (a + (rng.random(n) < 0.1)) % 2  # c depends on a (10 % noise)
+    return np.column_stack([a, b, c]), [3, 4, 2]
+
+
+@pytest.mark.parametrize("kind", ["bic", "k2"])
+def test_numpy_scores_equal_pgmpys_when_every_configuration_is_seen(kind):
+    import warnings
+
+    import pandas as pd
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", FutureWarning)
+        from pgmpy.estimators import BIC, K2
+
+    codes, cards = _coded()
+    df = pd.DataFrame(codes, columns=["a", "b", "c"])
+    ref = (BIC if kind == "bic" else K2)(df, state_names={k: list(range(n)) for k, n in zip("abc", cards, strict=True)})  # fmt: skip
+    ours = DiscreteScore(codes, cards, kind)
+    for v, pa in [(2, ()), (2, (0,)), (0, (1, 2)), (1, (0, 2))]:
+        expected = ref.local_score("abc"[v], tuple("abc"[i] for i in pa))
+        assert ours.local_score(v, pa) == pytest.approx(expected, rel=1e-12)
+
+
+@pytest.mark.parametrize("kind", ["bic", "k2"])
+def test_scores_prefer_the_true_parent(kind):
+    codes, cards = _coded(1)
+    s = DiscreteScore(codes, cards, kind)
+    assert s.local_score(2, (0,)) > s.local_score(2, ()) > s.local_score(2, (1,))
+    assert s.counts(2, (0, 1)).shape == (12, 2) and s.counts(2, (0, 1)).sum() == 300

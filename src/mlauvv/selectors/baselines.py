@@ -154,7 +154,10 @@ class RandomSelector(SelectorBase):
         k = len(self.classes_)
         X = np.ascontiguousarray(X, dtype=np.float64)
         return np.asarray(
-            [np.random.default_rng([self.seed_, zlib.crc32(row.tobytes())]).integers(k) for row in X],
+            [
+                np.random.default_rng([self.seed_, zlib.crc32(row.tobytes())]).integers(k)
+                for row in X
+            ],
             dtype=np.int64,
         )
 

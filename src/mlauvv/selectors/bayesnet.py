@@ -3,8 +3,8 @@
 Features are discretised into at most ``n_bins`` equal-frequency bins (edges learnt on the
 training data). The structure over the ``d`` feature nodes ``x0..x{d-1}`` and the node
 ``target`` is learnt by the genetic algorithm of :mod:`dag_ga` (``structure="ga"``, the paper's
-choice) or by pgmpy's ``HillClimbSearch`` (``"hill-climb"``), scored by pgmpy's ``BIC`` or
-``K2`` (``scoring``). CPDs come from pgmpy's ``BayesianEstimator`` (Dirichlet pseudo-counts ``alpha``, like
+choice) or by pgmpy's ``HillClimbSearch`` (``"hill-climb"``), both maximising the BIC or K2
+score of :mod:`scores` (``scoring``; numpy counts, the same BIC as pgmpy's). CPDs come from pgmpy's ``BayesianEstimator`` (Dirichlet pseudo-counts ``alpha``, like
 Weka's "simple estimator") or ``MaximumLikelihoodEstimator``.
 
 Prediction uses the target's Markov blanket, exact when every feature is observed:
@@ -23,6 +23,7 @@ import pandas as pd
 from mlauvv.errors import ConfigError, ModelFileError
 from mlauvv.selectors.base import SelectorBase, resolve_seed, state_array, state_list
 from mlauvv.selectors.dag_ga import DagGA, is_acyclic
+from mlauvv.selectors.scores import DiscreteScore, pgmpy_scorer
 
 TARGET = "target"
 _EPS = 1e-12
@@ -114,11 +115,12 @@ class BayesNetSelector(SelectorBase):
         self.bin_edges_ = [quantile_edges(X[:, i], self.n_bins) for i in range(d)]
         nodes = [f"x{i}" for i in range(d)] + [TARGET]
         self.cards_ = [len(e) + 1 for e in self.bin_edges_] + [len(self.classes_)]
-        data = pd.DataFrame(np.column_stack([discretise(X, self.bin_edges_), yi]), columns=nodes)
+        codes = np.column_stack([discretise(X, self.bin_edges_), yi])
+        data = pd.DataFrame(codes, columns=nodes)
         state_names = {n: list(range(c)) for n, c in zip(nodes, self.cards_, strict=True)}
         est, models = _pgmpy()
-        scorer = (est.BIC if self.scoring == "bic" else est.K2)(data, state_names=state_names)
-        A = self._learn_structure(data, nodes, scorer, state_names)
+        scorer = DiscreteScore(codes, self.cards_, self.scoring)
+        A = self._learn_structure(data, scorer, state_names)
         self.edges_ = [(nodes[u], nodes[v]) for u, v in np.argwhere(A)]
         model = models.DiscreteBayesianNetwork(self.edges_)
         model.add_nodes_from(nodes)
@@ -135,18 +137,22 @@ class BayesNetSelector(SelectorBase):
             cpds[n] = (list(cpd.variables[1:]), _normalised(cpd.values))
         self.cpds_ = cpds
         self.nodes_ = nodes
-        self.structure_score_ = float(sum(scorer.local_score(n, tuple(cpds[n][0])) for n in nodes))
+        idx = {n: i for i, n in enumerate(nodes)}
+        self.structure_score_ = float(
+            sum(scorer.local_score(idx[n], [idx[p] for p in cpds[n][0]]) for n in nodes)
+        )
         return self
 
     def _learn_structure(
-        self, data: pd.DataFrame, nodes: list[str], scorer, state_names
+        self, data: pd.DataFrame, scorer: DiscreteScore, state_names
     ) -> np.ndarray:
+        nodes = list(data.columns)
         m = len(nodes)
         if self.structure == "ga":
             rng = np.random.default_rng(resolve_seed(self.random_state))
             ga = DagGA(
                 m=m,
-                local_score=lambda v, pa: scorer.local_score(nodes[v], tuple(nodes[p] for p in pa)),
+                local_score=scorer.local_score,
                 rng=rng,
                 population=self.population,
                 generations=self.generations,
@@ -160,7 +166,9 @@ class BayesNetSelector(SelectorBase):
             return result.best
         est, _ = _pgmpy()
         dag = est.HillClimbSearch(data, state_names=state_names).estimate(
-            scoring_method=scorer, max_indegree=self.max_indegree, show_progress=False
+            scoring_method=pgmpy_scorer(scorer, data, state_names),
+            max_indegree=self.max_indegree,
+            show_progress=False,
         )
         idx = {n: i for i, n in enumerate(nodes)}
         A = np.zeros((m, m), dtype=bool)

@@ -1,0 +1,166 @@
+"""Judging selectors: hit ratio, accumulated error, SBS / VBS / closed gap, the paper's protocol;
+and the ASlib export, read back with an independent parser."""
+
+from __future__ import annotations
+
+import csv
+
+import numpy as np
+import pytest
+
+from mlauvv.errors import ConfigError, DataError
+from mlauvv.selectors.aslib import export_aslib, read_arff, read_description
+from mlauvv.selectors.evaluation import (
+    accumulated_error,
+    closed_gap,
+    hit_ratio,
+    per_class_table,
+    run_protocol,
+    single_best,
+)
+from mlauvv.selectors.targets import SelectionData
+from selection_helpers import BEST, PIPELINES, make_problem
+
+FAST = {"mlp": {"max_iter": 150}, "bayes-net": {"generations": 6, "population": 10}}
+
+
+@pytest.fixture(scope="module")
+def data():
+    table, feats = make_problem(20, seed=4)
+    return SelectionData.from_table(table).with_features(feats)
+
+
+def test_measures_on_a_hand_made_case(data):
+    d = data.subset([0, 1])
+    e = d.error_filled
+    pred = np.array([d.pipelines[0], d.pipelines[2]])
+    assert accumulated_error(d, pred) == pytest.approx(e[0, 0] + e[1, 2])
+    assert hit_ratio(["a", "b", "c", "d"], ["a", "x", "c", "y"]) == 0.5
+    assert closed_gap(100.0, 60.0, 70.0) == pytest.approx(0.75)
+    assert closed_gap(100.0, 60.0, 100.0) == 0.0 and closed_gap(100.0, 60.0, 60.0) == 1.0
+    assert closed_gap(100.0, 60.0, 120.0) < 0
+    assert np.isnan(closed_gap(50.0, 50.0, 50.0))
+
+
+def test_single_best_uses_training_frames_only(data):
+    assert single_best(data) == PIPELINES[int(np.argmin(data.cost.sum(axis=0)))]
+    smooth = data.subset(np.flatnonzero(data.labels == "smooth"))
+    assert single_best(smooth) == BEST["smooth"]
+
+
+def test_protocol_reports_tables_2_and_3_with_baselines(data):
+    rep = run_protocol(data, splits=(0.3, 0.5, 0.7), seed=1, params=FAST)
+    t2 = rep.table2()
+    assert set(t2) == {"mlp", "bayes-net", "single-best", "oracle", "random"}
+    assert all(set(row) == {0.3, 0.5, 0.7} for row in t2.values())
+    assert rep.n_val == 24  # 30 % of 20 frames in each of 4 classes
+    # The problem is easy: both adaptive selectors beat SBS and near the oracle.
+    for r in rep.at_split(0.7):
+        if r.selector in ("mlp", "bayes-net"):
+            assert r.hit_ratio > 0.9 and r.closed_gap > 0.8
+            assert r.accumulated_error <= 0.85 * rep.sbs_error
+    oracle = next(r for r in rep.at_split(0.7) if r.selector == "oracle")
+    assert oracle.closed_gap == pytest.approx(1.0)
+    sbs = next(r for r in rep.at_split(0.7) if r.selector == "single-best")
+    assert sbs.closed_gap == pytest.approx(0.0)
+    assert set(rep.fixed_error) == set(PIPELINES)
+    assert rep.vbs_error <= min(rep.fixed_error.values())
+
+
+def test_protocol_is_seeded(data):
+    a, b = (run_protocol(data, splits=(0.5,), seed=3, params=FAST) for _ in range(2))
+    assert [r.__dict__ for r in a.results] == [r.__dict__ for r in b.results]
+
+
+def test_protocol_across_flights(data):
+    table, feats = make_problem(10, seed=9)
+    other = SelectionData.from_table(table).with_features(feats)
+    rep = run_protocol(data, val_data=other, splits=(0.7,), params=FAST, selectors=("mlp",))
+    assert rep.n_val == len(other)
+    with pytest.raises(DataError, match="pipelines"):
+        run_protocol(data, val_data=other.subset([0]).__class__.from_table(
+            table[table.pipeline != PIPELINES[0]]).with_features(feats), splits=(0.7,))  # fmt: skip
+
+
+def test_validation_class_unseen_in_training_is_a_data_error(data):
+    no_smooth = data.subset(np.flatnonzero(data.labels != "smooth"))
+    with pytest.raises(DataError, match=r"\['smooth'\] have no frames in the training part"):
+        run_protocol(no_smooth, val_data=data, splits=(0.7,), params=FAST, selectors=("mlp",))
+
+
+def test_bad_protocol_settings(data):
+    with pytest.raises(ConfigError):
+        run_protocol(data, splits=())
+    with pytest.raises(ConfigError):
+        run_protocol(data, splits=(0.8,), val=0.3)
+
+
+def test_table1_per_class(data):
+    t1 = per_class_table(data)
+    for c, best in BEST.items():
+        assert min(t1, key=lambda p, c=c: t1[p][c]) == best
+
+
+# -- ASlib ------------------------------------------------------------------------------------
+def _parse_arff(path):
+    """A small independent ARFF reader: header attributes, then CSV data with ' quotes."""
+    attrs, rows, in_data = [], [], False
+    with open(path, encoding="utf-8") as fh:
+        for line in fh:
+            line = line.strip()
+            if not line or line.startswith("%"):
+                continue
+            if in_data:
+                rows.append(next(csv.reader([line], quotechar="'", escapechar="\\")))
+            elif line.upper().startswith("@ATTRIBUTE"):
+                attrs.append(line.split()[1].strip("'"))
+            elif line.upper() == "@DATA":
+                in_data = True
+    return attrs, rows
+
+
+def test_aslib_export_reads_back(data, tmp_path):
+    yaml = pytest.importorskip("yaml")
+    d = data.subset(np.arange(0, 80, 3))
+    # One invalid fix and one awkward frame name, to exercise '?' and quoting.
+    valid = d.valid.copy()
+    valid[0, 1] = False
+    names = d.frame_names.astype(object)
+    names[1] = "it's a frame"
+    d = type(d)(**{**d.__dict__, "valid": valid, "frame_names": names})
+    out = export_aslib(d, tmp_path / "scen", scenario_id="synthetic-test", folds=3)
+    desc = yaml.safe_load((out / "description.txt").read_text())
+    assert desc["performance_type"] == ["solution_quality"]
+    assert desc["maximize"] == [False] and desc["performance_measures"] == ["error_m"]
+    assert desc["algorithms_deterministic"] == list(d.pipelines)
+    assert desc["feature_steps"]["features"]["provides"] == list(d.feature_names)
+    assert read_description(out / "description.txt")["scenario_id"] == "synthetic-test"
+
+    attrs, runs = _parse_arff(out / "algorithm_runs.arff")
+    assert attrs == ["instance_id", "repetition", "algorithm", "error_m", "runstatus"]
+    assert len(runs) == len(d) * len(d.pipelines)
+    first = {r[2]: r for r in runs if r[0] == runs[0][0]}
+    assert first[d.pipelines[1]][3:] == ["?", "crash"]
+    assert float(first[d.pipelines[0]][3]) == d.error[0, 0]
+    assert any(r[0] == "it's a frame" for r in runs)
+
+    attrs, feats = _parse_arff(out / "feature_values.arff")
+    assert attrs == ["instance_id", "repetition", *d.feature_names]
+    np.testing.assert_array_equal(np.array([r[2:] for r in feats], dtype=float), d.X)
+
+    _, cv = _parse_arff(out / "cv.arff")
+    folds = [int(r[2]) for r in cv]
+    assert sorted(set(folds)) == [1, 2, 3] and len(cv) == len(d)
+    assert len(read_arff(out / "feature_runstatus.arff").rows) == len(d)
+    # The module's own reader agrees with the independent one.
+    assert [r[:3] for r in read_arff(out / "algorithm_runs.arff").rows][:2] == [
+        [r[0], r[1], r[2]] for r in runs[:2]
+    ]
+
+
+def test_aslib_export_needs_features(data, tmp_path):
+    bare = SelectionData.from_table(make_problem(2)[0])
+    with pytest.raises(DataError, match="needs features"):
+        export_aslib(bare, tmp_path / "x")
+    with pytest.raises(ConfigError, match="folds"):
+        export_aslib(data, tmp_path / "y", folds=1)
