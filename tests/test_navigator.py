@@ -221,3 +221,19 @@ def test_a_selector_chooser_reports_features_and_probabilities():
     assert choice.pipeline in chooser.candidates
     assert choice.features.shape == (8,) and len(choice.feature_names) == 8
     assert sum(choice.probabilities.values()) == pytest.approx(1.0)
+
+
+def test_the_innovation_gate_rejects_a_confident_fix_far_from_the_prediction_and_can_be_undone():
+    from mlauvv.framework.navigator import innovation_gate, ungate
+
+    cov = np.eye(2) * 4.0
+    near = Measurement(np.array([3.0, 0.0]), np.eye(2), confidence=9.0, source="p")
+    far = Measurement(np.array([40.0, 0.0]), np.eye(2), confidence=9.0, source="p")
+    assert innovation_gate(near, np.zeros(2), cov, 13.8) is near
+    gated = innovation_gate(far, np.zeros(2), cov, 13.8)
+    assert not gated.valid and gated.reason.startswith("gated: innovation")
+    np.testing.assert_array_equal(gated.position, far.position)
+    assert ungate(gated).valid and ungate(gated).reason == ""
+    assert innovation_gate(far, np.zeros(2), cov, None) is far
+    with pytest.raises(ConfigError, match="gate_chi2"):
+        NavigatorConfig(gate_chi2=0.0)

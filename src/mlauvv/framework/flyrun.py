@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import time
 from collections import Counter
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -17,7 +17,15 @@ import numpy as np
 
 from mlauvv.errors import DataError
 from mlauvv.framework.metrics import ErrorStats
-from mlauvv.framework.navigator import Fault, Navigator, NavigatorConfig, Step
+from mlauvv.framework.navigator import (
+    CHI2_2DOF_999,
+    Fault,
+    Navigator,
+    NavigatorConfig,
+    Step,
+    innovation_gate,
+    ungate,
+)
 from mlauvv.framework.registry import registries
 from mlauvv.framework.types import Flight, Measurement
 
@@ -74,21 +82,65 @@ def _strip(m: Measurement | None) -> Measurement | None:
 
 
 def refuse(
-    log: FlightLog, *, fuser: str, params: dict[str, Any], seed: int, init_sigma_m: float
+    log: FlightLog,
+    *,
+    fuser: str,
+    params: dict[str, Any],
+    seed: int,
+    init_sigma_m: float,
+    gate_chi2: float | None = CHI2_2DOF_999,
 ) -> np.ndarray:
     """Re-run fusion over the logged measurements with other fuser parameters (open loop).
 
     The windows of the fixes were set by the filter that flew; this only changes how the same
-    measurements are fused, as ``mlauvv replay`` does from a file.
+    measurements are fused, as ``mlauvv replay`` does from a file. Fixes are re-gated against
+    the new filter's own prediction (see :func:`~mlauvv.framework.navigator.innovation_gate`).
     """
     if log.start is None or not log.fixes:
         raise DataError("re-fusion: the run has no frames")
+    return refuse_measurements(
+        log.start,
+        log.vo_measurements,
+        log.fixes,
+        fuser=fuser,
+        params=params,
+        seed=seed,
+        init_sigma_m=init_sigma_m,
+        gate_chi2=gate_chi2,
+    )
+
+
+def refuse_measurements(
+    start: np.ndarray,
+    vo: Sequence[Measurement | None],
+    fixes: Sequence[Measurement],
+    *,
+    fuser: str,
+    params: dict[str, Any],
+    seed: int,
+    init_sigma_m: float,
+    gate_chi2: float | None = CHI2_2DOF_999,
+) -> np.ndarray:
+    """``(N, 2)`` estimates of fuser ``fuser(**params)`` fed the navigator's way.
+
+    Same order of calls as :class:`~mlauvv.framework.navigator.Navigator` (initialize; per
+    frame predict, estimate, gate, update, estimate), so the same parameters and seed give the
+    flown estimates bit for bit.
+    """
+    if len(vo) != len(fixes):
+        raise DataError(f"re-fusion: {len(vo)} VO measurements for {len(fixes)} fixes")
     f = registries().fusers.create(fuser, **params)
-    f.initialize(log.start, np.eye(2) * init_sigma_m**2, rng=np.random.default_rng(seed))
-    out = []
-    for vo, fix in zip(log.vo_measurements, log.fixes, strict=True):
-        out.append(f.step(vo, fix).mean)
-    return np.asarray(out)
+    f.initialize(
+        np.asarray(start, float), np.eye(2) * init_sigma_m**2, rng=np.random.default_rng(seed)
+    )
+    out = np.empty((len(fixes), 2))
+    for i, (d, fix) in enumerate(zip(vo, fixes, strict=True)):
+        if d is not None:
+            f.predict(d)
+        pred = f.estimate()
+        f.update(innovation_gate(ungate(fix), pred.mean, pred.covariance, gate_chi2))
+        out[i] = f.estimate().mean
+    return out
 
 
 @dataclass
@@ -305,6 +357,7 @@ def _fly(nav: Navigator, flight: Flight, config: FlyConfig, writer, progress) ->
                 params=config.fuser_params(config.compare_q),
                 seed=config.seed,
                 init_sigma_m=config.navigator.init_sigma_m,
+                gate_chi2=config.navigator.gate_chi2,
             ),
             **trajectories,
         }

@@ -103,6 +103,45 @@ class SelectorChooser:
         )
 
 
+GATE_PREFIX = "gated: innovation"
+CHI2_2DOF_999 = 13.8155
+"""The 99.9 % point of the chi-square distribution with 2 degrees of freedom."""
+
+
+def innovation_gate(
+    fix: Measurement, mean: np.ndarray, covariance: np.ndarray, chi2: float | None
+) -> Measurement:
+    """``fix`` marked invalid when its squared Mahalanobis distance to the prediction
+    (``mean``, ``covariance`` of the belief, plus the fix's own covariance) exceeds ``chi2``.
+
+    The position is kept, so that a replay with another filter can re-gate it (:func:`ungate`).
+    False matches of template matching land tens of metres away with a confident peak; this is
+    the usual innovation gate of navigation filters, which the papers' NExt-PF leaves to its
+    heavy-tailed likelihood alone (``chi2=None`` reproduces that).
+    """
+    if chi2 is None or not fix.valid or fix.covariance is None:
+        return fix
+    r = fix.position - np.asarray(mean, float)
+    try:
+        d2 = float(r @ np.linalg.solve(np.asarray(covariance, float) + fix.covariance, r))
+    except np.linalg.LinAlgError:
+        return fix
+    if d2 <= chi2:
+        return fix
+    return fix.with_(
+        valid=False,
+        reason=f"{GATE_PREFIX} d2 {d2:.1f} > {chi2:g}",
+        extras={**fix.extras, "gate_d2": d2},
+    )
+
+
+def ungate(fix: Measurement) -> Measurement:
+    """The fix as it was before :func:`innovation_gate` rejected it (others unchanged)."""
+    if fix.valid or not fix.reason.startswith(GATE_PREFIX):
+        return fix
+    return fix.with_(valid=True, reason="")
+
+
 @dataclass(frozen=True)
 class Fault:
     """A contained plugin failure."""
@@ -152,6 +191,8 @@ class NavigatorConfig:
     (a constant-velocity model); its covariance grows with every coasted frame."""
     coast_sigma_m: float = 1.0
     """Standard deviation (m per axis) added per coasted frame, compounding."""
+    gate_chi2: float | None = CHI2_2DOF_999
+    """Innovation gate on the fixes (see :func:`innovation_gate`); None turns it off."""
 
     def __post_init__(self) -> None:
         if self.window_m is not None and not (np.isfinite(self.window_m) and self.window_m > 0):
@@ -162,6 +203,10 @@ class NavigatorConfig:
             raise ConfigError("navigator: coast_frames must be an integer >= 0")
         if not np.isfinite(self.coast_sigma_m) or self.coast_sigma_m < 0:
             raise ConfigError("navigator: coast_sigma_m must be >= 0")
+        if self.gate_chi2 is not None and not (np.isfinite(self.gate_chi2) and self.gate_chi2 > 0):
+            raise ConfigError(
+                f"navigator: gate_chi2 must be positive or None, got {self.gate_chi2}"
+            )
 
 
 class Navigator:
@@ -246,7 +291,8 @@ class Navigator:
                     coasted += 1
                     vo_raw, vo_meas = vo_meas, self._coast(last_vo, coasted, vo_meas.reason)
                 self._timed(stage, "predict", self.fuser.predict, vo_meas)
-            prediction = np.asarray(self.fuser.estimate().mean, dtype=float)
+            predicted = self.fuser.estimate()
+            prediction = np.asarray(predicted.mean, dtype=float)
             choice = self._contain(
                 faults, frame, "select", "selector", stage, self.chooser.choose, frame
             )
@@ -259,6 +305,7 @@ class Navigator:
                     faults[-1].error + f"; fell back to {choice.pipeline}",
                 )
             fix = self._fix(frame, ref, prediction, choice.pipeline, faults, stage)
+            fix = innovation_gate(fix, prediction, predicted.covariance, self.config.gate_chi2)
             status = self._timed(stage, "update", self.fuser.update, fix)
             est = self.fuser.estimate()
             step = Step(
