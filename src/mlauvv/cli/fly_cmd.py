@@ -14,7 +14,12 @@ from mlauvv.cli import app, console
 from mlauvv.errors import ConfigError
 from mlauvv.framework.flightsource import parse_flight_source
 from mlauvv.framework.flyrun import FlyConfig, FlyResult, plot_trajectory, run_fly
-from mlauvv.framework.navigator import FixedChooser, NavigatorConfig, SelectorChooser
+from mlauvv.framework.navigator import (
+    CHI2_2DOF_999,
+    FixedChooser,
+    NavigatorConfig,
+    SelectorChooser,
+)
 from mlauvv.framework.registry import registries
 from mlauvv.framework.types import Flight
 
@@ -162,6 +167,11 @@ def fly(
     seed: int = typer.Option(0, help="Seed of the filter's random numbers."),
     window_m: float = typer.Option(None, help="Search window side (m); default: the pipeline's."),
     min_confidence: float = typer.Option(0.0, help="Fixes with lower confidence are gated out."),
+    gate_chi2: float = typer.Option(
+        CHI2_2DOF_999,
+        help="Innovation gate: reject fixes whose squared Mahalanobis distance to the "
+        "prediction exceeds this (0: off, the papers' filter).",
+    ),
     out: Path = typer.Option(None, help="Write the run to this MCAP file."),
     plot: Path = typer.Option(None, help="Trajectory plot (PNG); default: beside --out."),
 ) -> None:
@@ -175,7 +185,11 @@ def fly(
         q=q,
         particles=particles,
         seed=seed,
-        navigator=NavigatorConfig(window_m=window_m, min_confidence=min_confidence),
+        navigator=NavigatorConfig(
+            window_m=window_m,
+            min_confidence=min_confidence,
+            gate_chi2=gate_chi2 if gate_chi2 > 0 else None,
+        ),
     )
     if plot is None and out is not None:
         plot = out.with_suffix(".png")
