@@ -69,3 +69,20 @@ def test_bad_parameters_are_refused():
         FrameJob(width=0)
     with pytest.raises(ConfigError, match="schedule"):
         estimate(FrameJob(), LINKS["spi-8mhz"], schedule="magic")
+
+
+def test_lut_bench_command_shows_transfer_dominating_and_the_break_even_link(capsys):
+    from mlauvv.cli import main
+
+    assert main(["lut", "bench", "--no-measure", "--spi-mhz", "8"]) == 0
+    out = capsys.readouterr().out
+    rows = {
+        tuple(cells[:2]): cells
+        for line in out.splitlines()
+        if len(cells := [c.strip() for c in line.split("│") if c.strip()]) == 7
+    }
+    spi = rows[("spi-8mhz", "sequential")]
+    axi = rows[("axi-zynq", "sequential")]
+    assert float(spi[6]) > 95  # transfer share, per cent
+    assert float(spi[5]) > PAPER_CANNY_S * 1e3 > float(axi[5])  # ms: SPI loses, AXI pays
+    assert "paper Canny CPU" in out and "2.83 Mbit/s" in out  # implied by Table 2's 0.587 s

@@ -152,3 +152,24 @@ def test_yosys_synthesises_for_xilinx_7_series():
     rep = synthesize(LUT, max_width=360, family="xc7")
     assert rep.luts > 0 and rep.flip_flops > 0
     assert rep.bram + rep.lutram_cells > 0  # the line buffers are memories, not registers
+
+
+def test_export_command_writes_the_design_and_refuses_bad_models(tmp_path, capsys):
+    from mlauvv.backends.lut import save_lut
+    from mlauvv.backends.mlp import EdgeMLP
+    from mlauvv.backends.weights import save_network
+    from mlauvv.cli import main
+
+    assert main(["lut", "export", "--verilog", str(tmp_path / "v"), "--max-width", "360"]) == 0
+    assert "parameter MAX_WIDTH = 360" in (tmp_path / "v" / "mlauvv_edge_stream.v").read_text()
+    rng = np.random.default_rng(0)
+    eight = EdgeMLP(w1=rng.normal(size=(8, 4)), b1=np.zeros(4), w2=np.ones(4), b2=0.0)
+    save_network(eight, tmp_path / "eight.json")
+    capsys.readouterr()
+    assert main(["lut", "export", "--verilog", str(tmp_path / "x"), "--weights",
+                 str(tmp_path / "eight.json")]) == 2  # fmt: skip
+    assert "takes 8 inputs" in capsys.readouterr().err
+    short = save_lut(LUT, tmp_path / "short.mem")
+    short.write_text("\n".join(short.read_text().splitlines()[:-1]) + "\n")
+    assert main(["lut", "export", "--verilog", str(tmp_path / "y"), "--lut", str(short)]) == 2
+    assert "short.mem" in capsys.readouterr().err and not (tmp_path / "y").exists()

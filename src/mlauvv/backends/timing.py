@@ -1,7 +1,9 @@
 """Timing of the edge back ends against OpenCV references on the same frames, in one run.
 
-Used by ``bench/bench_edges.py`` and ``mlauvv lut bench``. Times are the median over
-``repeats`` passes of the mean per-frame time, so one scheduler hiccup does not move them.
+Used by ``bench/bench_edges.py`` and ``mlauvv lut bench``. Each pass times every operation once
+over all frames, operations interleaved, so that load from other processes hits them alike;
+the reported time is the best pass's mean per-frame time (timeit's rule: slower passes measure
+the machine's other work, not the operation).
 """
 
 from __future__ import annotations
@@ -65,17 +67,15 @@ def time_operations(
     repeats: int = 5,
     ops: dict[str, Callable[[np.ndarray], np.ndarray]] | None = None,
 ) -> dict[str, float]:
-    """Median (over ``repeats``) mean seconds per frame of each operation."""
+    """Best (over ``repeats`` interleaved passes) mean seconds per frame of each operation."""
     ops = ops if ops is not None else edge_operations()
     for fn in ops.values():  # warm-up: lazy weight loading, LUT compilation, caches
         fn(frames[0])
-    out: dict[str, float] = {}
-    for name, fn in ops.items():
-        passes = []
-        for _ in range(repeats):
+    best = dict.fromkeys(ops, np.inf)
+    for _ in range(repeats):
+        for name, fn in ops.items():
             t0 = time.perf_counter()
             for f in frames:
                 fn(f)
-            passes.append((time.perf_counter() - t0) / len(frames))
-        out[name] = float(np.median(passes))
-    return out
+            best[name] = min(best[name], (time.perf_counter() - t0) / len(frames))
+    return {name: float(t) for name, t in best.items()}

@@ -6,12 +6,36 @@ from pathlib import Path
 
 import numpy as np
 import typer
+from rich.console import Console
 from rich.table import Table
 
+from mlauvv.backends.fixedpoint import flip_study
+from mlauvv.backends.lut import compile_lut, load_lut
 from mlauvv.backends.mlp import train_edge_mlp
-from mlauvv.backends.weights import save_network, shipped_weights_path
+from mlauvv.backends.mpca import EdgeMLPFunctional, search_edge_mlp
+from mlauvv.backends.synth import synthesize
+from mlauvv.backends.timing import PAPER_TABLE2_S, textured_frame, time_operations
+from mlauvv.backends.transfer import (
+    LINKS,
+    SCHEDULES,
+    FrameJob,
+    Link,
+    break_even_rate,
+    estimate,
+    implied_rate,
+)
+from mlauvv.backends.verilog import write_verilog
+from mlauvv.backends.weights import (
+    default_network,
+    load_network,
+    save_network,
+    shipped_weights_path,
+)
 from mlauvv.cli import app, console
 from mlauvv.errors import ConfigError
+
+# tables go to a wide console: columns stay whole when stdout is not a terminal
+_wide = Console(width=140)
 
 mlp_app = typer.Typer(help="Train or search the 3x3 binary-window edge MLP.", no_args_is_help=True)
 lut_app = typer.Typer(
@@ -70,4 +94,170 @@ def mlp_train(
         f"{res.min_margin:.3f}",
         str(path),
     )
-    console.print(table)
+    _wide.print(table)
+
+
+def _table(weights: Path | None, lut: Path | None) -> tuple[np.ndarray, str]:
+    """The LUT to work on: a ``.mem`` file, or compiled from a weights file / the shipped one."""
+    if lut is not None:
+        if weights is not None:
+            raise ConfigError("give either --weights or --lut, not both")
+        return load_lut(lut), str(lut)
+    net = default_network() if weights is None else load_network(weights)
+    return compile_lut(net), str(weights or shipped_weights_path())
+
+
+@lut_app.command("export")
+def lut_export(
+    verilog: Path = typer.Option(..., "--verilog", help="Directory for the Verilog design."),
+    weights: Path = typer.Option(None, help="Weights JSON (default: the shipped network)."),
+    lut: Path = typer.Option(None, help="A .mem LUT file instead of weights."),
+    max_width: int = typer.Option(1024, help="Widest image the line buffers hold."),
+) -> None:
+    """Compile the edge MLP to its 512-entry LUT and write the Verilog design + testbench."""
+    table, source = _table(weights, lut)
+    paths = write_verilog(table, verilog, max_width=max_width)
+    console.print(f"LUT of {source}: {int(table.sum())} of 512 codes are edges")
+    for p in paths:
+        console.print(f"  wrote {p}")
+    console.print(
+        "simulate: iverilog -g2005 -o sim.vvp -s tb_mlauvv_edge tb_mlauvv_edge.v "
+        "mlauvv_edge_stream.v mlauvv_edge_rom.v && vvp -n sim.vvp +width=W +height=H "
+        "+thr=T +in=pixels.hex +out=edges.txt"
+    )
+
+
+@lut_app.command("study")
+def lut_study(
+    weights: Path = typer.Option(None, help="Weights JSON (default: the shipped network)."),
+    min_bits: int = typer.Option(3, help="Shortest word length."),
+    max_bits: int = typer.Option(16, help="Longest word length."),
+) -> None:
+    """Fixed-point flip study: patterns (of 512) whose decision changes at each word length."""
+    net = default_network() if weights is None else load_network(weights)
+    table = Table(title="fixed-point flip study (vs the float network)", title_justify="left")
+    for col in ("word bits", "fraction bits", "flipped patterns", "codes"):
+        table.add_column(col)
+    for row in flip_study(net, range(min_bits, max_bits + 1)):
+        codes = ",".join(map(str, row.flipped_codes[:8])) + ("..." if row.flips > 8 else "")
+        table.add_row(str(row.word_bits), str(row.frac_bits), str(row.flips), codes)
+    _wide.print(table)
+
+
+@lut_app.command("synth")
+def lut_synth(
+    weights: Path = typer.Option(None, help="Weights JSON (default: the shipped network)."),
+    lut: Path = typer.Option(None, help="A .mem LUT file instead of weights."),
+    max_width: int = typer.Option(360, help="Line-buffer width (paper frames: 360)."),
+    family: str = typer.Option("xc7", help="yosys synth_xilinx family (xc7, xc6s, ...)."),
+) -> None:
+    """Synthesise the design with yosys (synth_xilinx) and print its resources."""
+    table, _ = _table(weights, lut)
+    rep = synthesize(table, max_width=max_width, family=family)
+    out = Table(title=f"yosys synth_xilinx -family {family}, MAX_WIDTH={max_width}")
+    for col in ("LUTs", "flip-flops", "LUT-RAM cells", "BRAM", "CARRY4"):
+        out.add_column(col)
+    out.add_row(*map(str, (rep.luts, rep.flip_flops, rep.lutram_cells, rep.bram, rep.carry4)))
+    _wide.print(out)
+    console.print("cells: " + ", ".join(f"{k} {v}" for k, v in sorted(rep.cells.items())))
+
+
+@lut_app.command("bench")
+def lut_bench(
+    width: int = typer.Option(360, help="Frame width (paper: 360)."),
+    height: int = typer.Option(288, help="Frame height (paper: 288)."),
+    fpga_mhz: float = typer.Option(100.0, help="FPGA clock, one pixel per clock."),
+    bits_out: int = typer.Option(8, help="Result bits per pixel on the link (8: a byte each)."),
+    spi_mhz: list[float] = typer.Option([8.0, 32.0], help="SPI clocks to model (repeatable)."),
+    measure: bool = typer.Option(True, help="Also time the CPU back ends on this machine."),
+) -> None:
+    """Transfer model of the FPGA back end beside the paper's Table 2 and this CPU."""
+    job = FrameJob(width=width, height=height, bits_out=bits_out, fpga_hz=fpga_mhz * 1e6)
+    spi = LINKS["spi-8mhz"]
+    links = [Link(f"spi-{m:g}mhz", m * 1e6, spi.overhead_s, spi.chunk_bytes) for m in spi_mhz]
+    links.append(LINKS["axi-zynq"])
+    t = Table(
+        title=f"one {height}x{width} frame to the FPGA and back ({bits_out} result bits/pixel)",
+        title_justify="left",
+    )
+    for col in ("link", "schedule", "in ms", "compute ms", "out ms", "total ms", "transfer %"):
+        t.add_column(col, justify="right")
+    for link in links:
+        for schedule in SCHEDULES:
+            e = estimate(job, link, schedule=schedule)
+            t.add_row(
+                link.name,
+                schedule,
+                f"{e.in_s * 1e3:.2f}",
+                f"{e.compute_s * 1e3:.2f}",
+                f"{e.out_s * 1e3:.2f}",
+                f"{e.total_s * 1e3:.2f}",
+                f"{100 * e.transfer_share:.1f}",
+            )
+    _wide.print(t)
+    paper = PAPER_TABLE2_S
+    ref = Table(title="when does the FPGA pay? (sequential schedule)", title_justify="left")
+    for col in ("CPU reference", "CPU s", "break-even link Mbit/s", "source"):
+        ref.add_column(col)
+    cpu: dict[str, float] = {f"paper {k}": v for k, v in paper.items() if "CPU" in k}
+    if measure:
+        frames = [textured_frame(height, width, seed=s) for s in range(3)]
+        cpu |= {f"this CPU {k}": v for k, v in time_operations(frames, repeats=5).items()}
+    for name, sec in cpu.items():
+        rate = break_even_rate(job, sec, overhead_s=spi.overhead_s, chunk_bytes=spi.chunk_bytes)
+        src = "paper Table 2 (Raspberry Pi B)" if name.startswith("paper") else "measured now"
+        ref.add_row(
+            name, f"{sec:.6f}", "never" if rate == float("inf") else f"{rate / 1e6:.1f}", src
+        )
+    _wide.print(ref)
+    implied = implied_rate(FrameJob(width=width, height=height), paper["MLP-LUT FPGA"])
+    console.print(
+        f"paper MLP-LUT FPGA {paper['MLP-LUT FPGA']} s (Table 2) implies an effective link of "
+        f"{implied / 1e6:.2f} Mbit/s for 8-bit pixels both ways; transfer dominates."
+    )
+
+
+@mlp_app.command("search")
+def mlp_search(
+    out: Path = typer.Option(..., "--out", help="Weights JSON for the best network."),
+    budget: int = typer.Option(60, help="Objective evaluations (each one training run)."),
+    seed: int = typer.Option(0, help="Seed of the search RNG."),
+    particles: int = typer.Option(3, help="MPCA particles."),
+    max_epochs: int = typer.Option(150, help="Epoch limit of each candidate's training."),
+    compare_random: bool = typer.Option(
+        False, "--compare-random", help="Also run random search with the same budget."
+    ),
+) -> None:
+    """MPCA search of hidden neurons, learning rate, momentum and activation (paper Table 1)."""
+    fun = EdgeMLPFunctional(max_epochs=max_epochs)
+    methods = ["mpca", "random"] if compare_random else ["mpca"]
+    found = {
+        m: search_edge_mlp(
+            rng=np.random.default_rng(seed),
+            budget=budget,
+            method=m,
+            functional=fun,
+            **({"n_particles": particles} if m == "mpca" else {}),
+        )
+        for m in methods
+    }
+    table = Table(title=f"edge MLP search, {budget} evaluations, seed {seed}", title_justify="left")
+    cols = ("method", "J", "E_train", "E_gen", "epochs", "hidden", "lr", "momentum", "act.")
+    for col in (*cols, "acc. 512"):
+        table.add_column(col)
+    for m, s in found.items():
+        p = s.best.params
+        table.add_row(
+            m, f"{s.best.value:.5f}", f"{s.best.e_train:.5f}", f"{s.best.e_gen:.5f}",
+            str(s.best.epochs), str(p["hidden"]), f"{p['learning_rate']:.3f}",
+            f"{p['momentum']:.3f}", p["activation"], f"{s.accuracy:.4f}",
+        )  # fmt: skip
+    _wide.print(table)
+    best = found["mpca"]
+    best.network.meta["command"] = (
+        f"mlauvv mlp search --out {out} --budget {budget} --seed {seed} "
+        f"--particles {particles} --max-epochs {max_epochs}"
+    )
+    if best.accuracy < 1.0:
+        console.print(f"[yellow]warning:[/] the best network classifies {best.accuracy:.4f}")
+    console.print(f"wrote {save_network(best.network, out)}")
