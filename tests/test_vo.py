@@ -157,7 +157,8 @@ def test_blurred_frame_is_invalid_with_reason(ground, name):
     blurred = Frame(cur.record, cv2.GaussianBlur(cur.image, (0, 0), 25))
     m = registries().vo.create(name).estimate(prev, blurred)
     assert not m.valid
-    assert "too few" in m.reason or "blank" in m.reason
+    # SIFT finds 8 blobs in the blur, and RANSAC may collapse onto them: refused, not raised.
+    assert any(w in m.reason for w in ("too few", "blank", "degenerate similarity"))
 
 
 def test_unrelated_frames_are_invalid(ground):
@@ -247,3 +248,16 @@ def test_seneca_consecutive_pairs_magnitude_against_gps(data_dir):
     print(f"seneca orb: |step| error vs GPS (m) {np.round(errors, 2)}")
     # Loose sanity bound: ~25 m steps, altitude only known to ~10 %, GPS 2-5 m.
     assert np.median(errors) < 8.0
+
+
+def test_sift_contrast_threshold_finds_keypoints_on_low_contrast_ground(ground):
+    """OpenCV's default SIFT threshold (0.04) leaves too few keypoints on smooth fields."""
+    faint = (100 + (ground.astype(np.int16) - 128) // 8).astype(np.uint8)  # gray std ~5
+    prev, cur = render(faint, 0, 0, 30.0), render(faint, 3.0, 2.0, 32.0, index=1)
+    default = registries().vo.create("sift", contrast_threshold=0.04).estimate(prev, cur)
+    tuned = registries().vo.create("sift").estimate(prev, cur)
+    assert not default.valid and "too few" in default.reason
+    assert tuned.valid, tuned.reason
+    np.testing.assert_allclose(tuned.position, [3.0, 2.0], atol=0.3)
+    with pytest.raises(ConfigError, match="contrast_threshold"):
+        registries().vo.create("sift", contrast_threshold=0).estimate(prev, cur)

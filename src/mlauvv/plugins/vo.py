@@ -72,6 +72,9 @@ def _fit_similarity(p0, p1, c0, c1, k0, k1, altitude, ransac_px):
         raise MotionError("RANSAC found no similarity")
     inl = mask.ravel().astype(bool)
     a = m[:, :2]
+    if not np.isfinite(m).all() or abs(np.linalg.det(a)) < 1e-6:
+        # RANSAC can settle on a collapsed model (scale ~0) when matches are few and clustered.
+        raise MotionError(f"degenerate similarity (scale {math.sqrt(abs(np.linalg.det(a))):.2g})")
     res = _residuals(p0[inl], p1[inl], lambda p: p @ a.T + m[:, 2])
     # The cur principal point seen from prev: where the camera went, in prev pixels.
     back = np.linalg.solve(a, c1 - m[:, 2])
@@ -245,7 +248,7 @@ class FeatureVO(Algorithm):
         c1 = np.array([cur.camera.cx, cur.camera.cy])
         try:
             fit = MOTION_MODELS[self.model](p0, p1, c0, c1, k0, k1, prev.altitude, self.ransac_px)
-        except (MotionError, cv2.error) as exc:
+        except (MotionError, cv2.error, np.linalg.LinAlgError) as exc:
             return invalid(
                 f"{self.model} model failed on frames {prev.index}->{cur.index}: {exc}", **info
             )
@@ -352,13 +355,51 @@ class OrbVO(_DescriptorVO):
 
 
 class SiftVO(OrbVO):
-    """SIFT keypoints, L2 matching with Lowe's ratio test, RANSAC motion model."""
+    """SIFT keypoints, L2 matching with Lowe's ratio test, RANSAC motion model.
+
+    ``contrast_threshold`` is SIFT's DoG contrast threshold. OpenCV's default (0.04) keeps
+    only 3-80 keypoints on the low-contrast fields of the synthetic flight and on bare soil,
+    so most pairs fail; 0.01 keeps ~1,000 there (``bench/bench_vo.py``).
+    """
 
     name = "sift"
     norm = cv2.NORM_L2
 
+    def __init__(
+        self,
+        *,
+        model: str = "affine",
+        n_features: int = 1500,
+        contrast_threshold: float = 0.01,
+        ratio: float = 0.8,
+        ransac_px: float = 3.0,
+        min_inliers: int = 12,
+        max_side: int = 1024,
+        min_contrast: float = 2.0,
+        sigma_floor_px: float = 1.0,
+        scale_sigma: float = 0.05,
+    ) -> None:
+        super().__init__(
+            model=model,
+            n_features=n_features,
+            ratio=ratio,
+            ransac_px=ransac_px,
+            min_inliers=min_inliers,
+            max_side=max_side,
+            min_contrast=min_contrast,
+            sigma_floor_px=sigma_floor_px,
+            scale_sigma=scale_sigma,
+        )
+        self.contrast_threshold = contrast_threshold
+
     def _detector(self):
-        return cv2.SIFT_create(nfeatures=int(self.n_features))
+        if not self.contrast_threshold > 0:
+            raise ConfigError(
+                f"vo {self.name!r}: contrast_threshold must be > 0, got {self.contrast_threshold}"
+            )
+        return cv2.SIFT_create(
+            nfeatures=int(self.n_features), contrastThreshold=float(self.contrast_threshold)
+        )
 
 
 class KltVO(FeatureVO):
