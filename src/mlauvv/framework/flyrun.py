@@ -52,7 +52,9 @@ class FlightLog:
         nan2 = np.full(2, np.nan)
         self.truth.append(step.truth if step.truth is not None else nan2)
         self.estimate.append(step.estimate)
-        self.fix.append(step.fix.position if step.fix.valid else nan2)
+        # CV alone is the pipeline's own output, before the filter's innovation gate.
+        raw = ungate(step.fix)
+        self.fix.append(raw.position if raw.valid else nan2)
         if not step.fix.valid:
             self.invalid_reasons[step.fix.reason.split(":")[0]] += 1
         prev = self.vo[-1] if self.vo else None
