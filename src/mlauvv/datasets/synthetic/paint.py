@@ -81,7 +81,9 @@ def _fbm(
     out = np.zeros((grid.height, grid.width), np.float32)
     for key, cell, weight in keys_cells:
         if cell >= 2 * grid.gsd:  # finer lattices alias; render-time detail replaces them
-            out += weight * lattice_noise(seed, key, cell, grid, width_m)
+            layer = lattice_noise(seed, key, cell, grid, width_m)
+            layer *= np.float32(weight)  # in place: these rasters are large
+            out += layer
     return out
 
 
@@ -258,7 +260,8 @@ def paint_world(
         if region is None:
             continue
         sl, m = region
-        img[sl][m] = _field_texture(look, sl, grid, coarse, fine)[m]
+        # copyto with a mask: no gather/scatter of the (large) field boxes.
+        np.copyto(img[sl], _field_texture(look, sl, grid, coarse, fine), where=m[..., None])
         amp[sl][m] = look.grain
     wet = (72.0, 66.0, 44.0) if date == "flight" else (88.0, 84.0, 52.0)
     for pond in scene.ponds:
@@ -283,7 +286,9 @@ def paint_world(
     amp[dark] *= 1 - 0.5 * sh[:, 0]
     _paint_trees(scene, date, grid, img, amp, fine)
     _paint_buildings(scene, date, grid, img, amp)
-    return np.clip(img, 0, 255).astype(np.uint8), np.clip(amp, 0, 255).astype(np.uint8)
+    np.clip(img, 0, 255, out=img)
+    np.clip(amp, 0, 255, out=amp)
+    return img.astype(np.uint8), amp.astype(np.uint8)
 
 
 def _paint_roads(
