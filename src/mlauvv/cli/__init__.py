@@ -35,6 +35,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "mlauvv.cli.flight_import_cmd",
     "mlauvv.cli.evaluate_cmd",
     "mlauvv.cli.select_cmd",
+    "mlauvv.cli.land_cmd",
     "mlauvv.cli.replay_cmd",
     "mlauvv.cli.fly_cmd",
     "mlauvv.cli.demo_cmd",

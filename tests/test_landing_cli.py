@@ -1,0 +1,73 @@
+"""``mlauvv land``: per-frame and summary errors printed, everything logged to MCAP."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+from mcap.reader import make_reader
+
+from mlauvv.cli import main
+from mlauvv.plugins.landing.topics import METADATA_NAME, RUN_FORMAT
+
+SPEC = "synthetic:seed=0,frames=4,end=3,width=320,cell=0.04"
+
+
+@pytest.fixture(scope="module")
+def run_file(tmp_path_factory):
+    out = tmp_path_factory.mktemp("land") / "run.mcap"
+    assert main(["land", SPEC, "--out", str(out)]) == 0
+    return out
+
+
+def _messages(path):
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        msgs = [(ch.topic, m.log_time, json.loads(m.data)) for _, ch, m in reader.iter_messages()]
+        meta = {r.name: r.metadata for r in reader.iter_metadata()}
+    return msgs, meta
+
+
+def test_land_logs_distance_track_and_safe_areas_to_mcap(run_file):
+    msgs, meta = _messages(run_file)
+    dist = [m for t, _, m in msgs if t == "/landing/distance"]
+    track = [m for t, _, m in msgs if t == "/landing/track"]
+    safe = [m for t, _, m in msgs if t == "/landing/safe_areas"]
+    assert [d["frame"] for d in dist] == [0, 1, 2, 3] and len(track) == 4 and len(safe) == 1
+    # Log time is the frame's time (10 frames/s), never the wall clock.
+    times = sorted(lt for t, lt, _ in msgs if t == "/landing/distance")
+    assert times == [0, 100_000_000, 200_000_000, 300_000_000]
+    for d in dist:
+        assert d["valid"] and abs(d["range_error_m"]) < 0.03 * d["truth_range_m"]
+        assert d["displacement_error_m"] < 0.05
+    assert all(t["success"] for t in track)
+    info = meta[METADATA_NAME]
+    assert info["format"] == RUN_FORMAT
+    summary = json.loads(info["summary"])
+    assert summary["frames"] == 4 and summary["valid"] == 4
+    assert summary["tracking_success"] == 1.0
+    assert json.loads(info["config"])["estimator"] == "zncc"
+
+
+def test_land_prints_per_frame_rows_and_the_summary(capsys):
+    assert main(["land", SPEC, "--estimator", "sgbm"]) == 0
+    out = capsys.readouterr().out
+    assert "tracking success" in out and "mean |range error|" in out
+    assert out.count(" ok ") + out.count("│    ok │") >= 3
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["land", "synthetic:seed=x"], "seed must be int"),
+        (["land", "synthetic:colour=red"], "bad item 'colour=red'"),
+        (["land", "/no/such/folder"], "no such folder"),
+        (["land", SPEC, "--estimator-params", "[1]"], "must be a JSON object"),
+        (["land", SPEC, "--estimator", "nope"], "nope"),
+        (["land", SPEC, "--box", "anywhere"], "box must be one of"),
+    ],
+)
+def test_bad_arguments_give_one_line_and_exit_code_2(argv, message, capsys):
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert message in err.replace("\n", " ")
