@@ -76,7 +76,7 @@ def register_to_reference(flight, *, radius_px: float = 250.0):
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--pairs", type=int, default=24, help="--calibrate-pairs of the import")
+    ap.add_argument("--pairs", type=int, default=48, help="--calibrate-pairs of the import")
     args = ap.parse_args()
     seneca = data_root() / "seneca"
     if not seneca.is_dir():

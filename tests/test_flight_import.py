@@ -289,7 +289,7 @@ def test_seneca_imports_with_only_out_and_info_summarises_it(data_dir, tmp_path,
     seneca = data_dir / "seneca"
     before = sorted(str(p) for p in seneca.rglob("*"))
     out = tmp_path / "seneca-flight"
-    # --calibrate-pairs 6 keeps the test fast; the default (24) is what a user gets.
+    # --calibrate-pairs 6 keeps the test fast; the default (48) is what a user gets.
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         rc = main(["flight", "import", str(seneca), "--out", str(out), "--calibrate-pairs", "6"])

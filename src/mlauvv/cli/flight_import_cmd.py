@@ -52,7 +52,7 @@ def import_command(
         None, "--interval", help="Space frames this many seconds apart (ignore timestamps)."
     ),
     calibrate_pairs: int = typer.Option(
-        24,
+        48,
         "--calibrate-pairs",
         help="Frame pairs registered to calibrate altitude/heading from image motion (0: none).",
     ),

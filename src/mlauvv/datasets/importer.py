@@ -78,7 +78,7 @@ def import_flight(
     sensor_mm: tuple[float, float | None] | None = None,
     altitude: float | None = None,
     interval: float | None = None,
-    calibrate_pairs: int = 24,
+    calibrate_pairs: int = 48,
     force: bool = False,
     progress: Callable[[int, int], None] | None = None,
 ) -> ImportResult:

@@ -83,15 +83,21 @@ def measure_pair_motion(
     paths: Sequence[Path],
     positions: np.ndarray,
     *,
-    max_pairs: int = 24,
-    max_width: int = 640,
+    max_pairs: int = 48,
+    max_width: int = 480,
     min_baseline_m: float = 3.0,
+    run: int = 4,
     progress: Callable[[int, int], None] | None = None,
 ) -> list[PairMotion]:
-    """Register up to ``max_pairs`` evenly spread consecutive frame pairs; the ones that matched.
+    """Register up to ``max_pairs`` consecutive frame pairs spread over the flight; those that match.
 
-    ``positions`` is ``(N, 2)`` map metres (NaN = unknown). Images are reduced to at most
-    ``max_width`` pixels for speed; results are in the frames' own pixels.
+    ``positions`` is ``(N, 2)`` map metres (NaN = unknown). Pairs are taken in runs of ``run``
+    consecutive ones, evenly spread: a frame inside a run serves two pairs, so its features are
+    computed once for both. Images are reduced to at most ``max_width`` pixels for speed;
+    results are in the frames' own pixels.
+
+    One pair's GSD is noisy (GPS error over a baseline of a few tens of metres: on Seneca the
+    pairs spread from 0.6x to 2.8x their median), so calibrations take the median of many.
     """
     pos = np.asarray(positions, dtype=float)
     cand = [
@@ -101,7 +107,10 @@ def measure_pair_motion(
         and np.hypot(*(pos[i + 1] - pos[i])) >= min_baseline_m
     ]
     if len(cand) > max_pairs:
-        cand = [cand[k] for k in np.linspace(0, len(cand) - 1, max_pairs).round().astype(int)]
+        run = max(1, min(run, max_pairs))
+        starts = np.linspace(0, len(cand) - run, math.ceil(max_pairs / run)).round().astype(int)
+        keep = sorted({k for s in starts for k in range(s, s + run)})[:max_pairs]
+        cand = [cand[k] for k in keep]
     sift = cv2.SIFT_create(nfeatures=1500)
     cache: dict[int, tuple] = {}
 
