@@ -93,3 +93,13 @@ def test_search_command_saves_a_network_that_classifies_all_512_patterns(tmp_pat
     assert net.meta["search"]["method"] == "mpca" and net.meta["search"]["evaluations"] == 8
     assert net.meta["accuracy"] == 1.0 and "mlauvv mlp search" in net.meta["command"]
     assert "mpca" in capsys.readouterr().out
+
+
+def test_beats_random_search_on_the_edge_mlp_functional_at_equal_evaluations():
+    # fixed 40-epoch training keeps each evaluation cheap and J smooth in the parameters;
+    # docs/hardware.md has the 24-seed comparison of the shipped defaults
+    fun = EdgeMLPFunctional(max_epochs=40, early_stop=False, c_epochs=0.0)
+    seeds = range(8)
+    m = [mpca(fun, 4, rng=np.random.default_rng(s), budget=40).f for s in seeds]
+    r = [random_search(fun, 4, rng=np.random.default_rng(s), budget=40).f for s in seeds]
+    assert np.mean(m) < np.mean(r)

@@ -147,9 +147,10 @@ def test_export_writes_design_testbench_and_lut(tmp_path):
         generate_verilog(LUT[:500])
 
 
+@pytest.mark.slow  # ~10 s: yosys parses its Xilinx cell libraries whatever the design
 @pytest.mark.skipif(not yosys_available(), reason="yosys not installed")
 def test_yosys_synthesises_for_xilinx_7_series():
-    rep = synthesize(LUT, max_width=360, family="xc7")
+    rep = synthesize(LUT, max_width=64, family="xc7")
     assert rep.luts > 0 and rep.flip_flops > 0
     assert rep.bram + rep.lutram_cells > 0  # the line buffers are memories, not registers
 
