@@ -96,6 +96,25 @@ def test_gated_fixes_are_logged_invalid_and_replay_exactly(tmp_path):
     np.testing.assert_array_equal(refuse_run(run), [s.estimate for s in steps])
 
 
+def test_innovation_gate_and_coasting_replay_exactly(tmp_path):
+    """A tight innovation gate rejects fixes and VO failures are coasted over: both logged."""
+    path = tmp_path / "gate.mcap"
+    cfg = NavigatorConfig(gate_chi2=0.05, coast_frames=5)
+    steps = fly_and_record(path, line_flight(8), config=cfg)
+    run = read_run(path)
+    gated = [f for f in run.fixes if f.reason.startswith("gated: innovation")]
+    assert gated, "the tight gate should reject some fixes"
+    assert run.gate_chi2 == 0.05
+    coasted = [i for i, r in enumerate(run.vo_raw) if r is not None]
+    assert coasted, "the ORB failures of this flight should be coasted over"
+    for i in coasted:
+        assert not run.vo_raw[i].valid and run.vo[i].reason.startswith("coasting")
+        _same_measurement(steps[i].vo_raw, run.vo_raw[i])
+    np.testing.assert_array_equal(refuse_run(run), [s.estimate for s in steps])
+    # Without the gate every fix the pipelines made is fused: another trajectory.
+    assert not np.array_equal(refuse_run(run, gate_chi2=None), run.estimate)
+
+
 def test_single_frame_run_replays(tmp_path):
     path = tmp_path / "one.mcap"
     steps = fly_and_record(path, line_flight(1))

@@ -66,6 +66,10 @@ def test_replay_with_other_parameters_adds_a_row(capsys, run_file):
     assert _row(out, "replayed: nextpf")[1] == f"{mean:.2f}"
     code, out, _ = cli(capsys, "replay", path, "--fuser", "kalman")
     assert code == 0 and "replayed: kalman seed 3" in out
+    code, out, _ = cli(capsys, "replay", path, "--gate-chi2", 0)
+    assert code == 0 and "seed 3 gate off" in out
+    est = refuse_run(run, gate_chi2=None)
+    assert _row(out, "gate off")[0] == f"{ErrorStats.of(est, run.truth).mean:.2f}"
 
 
 @pytest.mark.parametrize(
@@ -76,6 +80,7 @@ def test_replay_with_other_parameters_adds_a_row(capsys, run_file):
         (["--fuser", "kalman", "--particles", "9"], "--particles applies to particle"),
         (["--particles", "1"], "--particles must be >= 2"),
         (["--fuser", "magic"], "unknown fusers plugin 'magic'"),
+        (["--gate-chi2", "-1"], "--gate-chi2 must be >= 0"),
     ],
 )
 def test_replay_refuses_bad_options(capsys, run_file, args, message):

@@ -75,6 +75,14 @@ def replay_choice(
     return name, params
 
 
+def _gate(run: RunData, option: float | None) -> float | None:
+    if option is None:
+        return run.gate_chi2
+    if not math.isfinite(option) or option < 0:
+        raise ConfigError(f"replay: --gate-chi2 must be >= 0 (0: no gate), got {option}")
+    return None if option == 0 else float(option)
+
+
 def _read(path: Path) -> RunData:
     run = read_run(path)
     if len(run) == 0:
@@ -94,18 +102,25 @@ def replay(
     particles: int | None = typer.Option(None, "--particles", help="re-fuse with N particles"),
     fuser: str | None = typer.Option(None, "--fuser", help="re-fuse with this fuser"),
     seed: int | None = typer.Option(None, "--seed", help="seed of the re-fusion (default: logged)"),
+    gate_chi2: float | None = typer.Option(
+        None, "--gate-chi2", help="re-gate the fixes at this chi2 (0: no gate; default: logged)"
+    ),
 ) -> None:
     """Recompute the run's error table from the log, or re-fuse its logged measurements."""
     run = _read(run_path)
     logged = _describe(run.fuser_name, run.fuser_params, run.seed)
     extra = {f"fused, logged: {logged}": run.estimate}
     console.print(f"{run_path}: {len(run)} frames{' (truncated)' if run.truncated else ''}")
-    if any(v is not None for v in (q, particles, fuser, seed)):
+    if any(v is not None for v in (q, particles, fuser, seed, gate_chi2)):
         name, params = replay_choice(run, fuser=fuser, q=q, particles=particles)
         s = run.seed if seed is None else seed
-        est = refuse_run(run, fuser=name, params=params, seed=s)
-        extra[f"fused, replayed: {_describe(name, params, s)}"] = est
-        if name == run.fuser_name and params == run.fuser_params and s == run.seed:
+        gate = _gate(run, gate_chi2)
+        est = refuse_run(run, fuser=name, params=params, seed=s, gate_chi2=gate)
+        gate_text = "off" if gate is None else f"{gate:g}"
+        label = _describe(name, params, s) + ("" if gate == run.gate_chi2 else f" gate {gate_text}")
+        extra[f"fused, replayed: {label}"] = est
+        same_setup = params == run.fuser_params and s == run.seed and gate == run.gate_chi2
+        if name == run.fuser_name and same_setup:
             diff = float(np.nanmax(np.abs(est - run.estimate))) if len(est) else 0.0
             same = np.array_equal(est, run.estimate, equal_nan=True)
             console.print(
@@ -117,14 +132,17 @@ def replay(
     _out().print(table3(rows, f"Position error, {run_path.name}"))
 
 
-def sweep(run: RunData, qs: np.ndarray, *, particles: int | None = None) -> np.ndarray:
-    """Mean position error of NExt-PF re-fusions of ``run`` at each q (logged seed)."""
+def sweep(
+    run: RunData, qs: np.ndarray, *, particles: int | None = None, gate_chi2: Any = "logged"
+) -> np.ndarray:
+    """Mean position error of NExt-PF re-fusions of ``run`` at each q (logged seed and gate)."""
     if not np.isfinite(run.truth).all(axis=1).any():
         raise DataError(f"sweep-q {run.path}: the run has no ground truth to score against")
     out = np.empty(len(qs))
     for i, q in enumerate(qs):
         name, params = replay_choice(run, fuser="nextpf", q=float(q), particles=particles)
-        out[i] = ErrorStats.of(refuse_run(run, fuser=name, params=params), run.truth).mean
+        est = refuse_run(run, fuser=name, params=params, gate_chi2=gate_chi2)
+        out[i] = ErrorStats.of(est, run.truth).mean
     return out
 
 
@@ -141,12 +159,16 @@ def sweep_q(
     n: int = typer.Option(100, "--n", help="number of q values over (0, 3)"),
     particles: int | None = typer.Option(None, "--particles", help="particles (default: logged)"),
     plot: Path | None = typer.Option(None, "--plot", help="write mean error vs q to this PNG"),
+    gate_chi2: float | None = typer.Option(
+        None, "--gate-chi2", help="re-gate the fixes at this chi2 (0: no gate; default: logged)"
+    ),
 ) -> None:
     """Sweep NExt-PF's q over (0, 3) on the logged measurements; print q* and plot the curve."""
     qs = sweep_values(n)
     run = _read(run_path)
-    errs = sweep(run, qs, particles=particles)
-    at1 = float(sweep(run, np.array([1.0]), particles=particles)[0])
+    gate = _gate(run, gate_chi2)
+    errs = sweep(run, qs, particles=particles, gate_chi2=gate)
+    at1 = float(sweep(run, np.array([1.0]), particles=particles, gate_chi2=gate)[0])
     if not np.isfinite(errs).any():
         raise DataError(f"sweep-q {run_path}: no q gave a finite error")
     best = int(np.nanargmin(errs))
@@ -154,7 +176,10 @@ def sweep_q(
     log = run.flight_log()
     a = log.arrays()
     vo, cv = ErrorStats.of(a["vo"], a["truth"]).mean, ErrorStats.of(a["fix"], a["truth"]).mean
-    console.print(f"{run_path}: {len(run)} frames, {n} values of q in (0, 3)")
+    console.print(
+        f"{run_path}: {len(run)} frames, {n} values of q in (0, 3), innovation gate "
+        f"{'off' if gate is None else gate}"
+    )
     console.print(f"best q* = {q_star:.3f}: mean error {e_star:.3f} m")
     console.print(f"q = 1 (Gaussian PF): mean error {at1:.3f} m")
     console.print(

@@ -13,118 +13,50 @@ from __future__ import annotations
 
 import json
 import math
-import warnings
-from dataclasses import asdict, dataclass, field, is_dataclass
+from dataclasses import asdict
 from importlib import metadata as importlib_metadata
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-from mcap.records import Channel, Footer, Message, Metadata
-from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
-from mlauvv.errors import DataError, RecordingError
+from mlauvv.errors import RecordingError
 from mlauvv.framework import topics as T
-from mlauvv.framework.navigator import Choice, Fault, Step
-from mlauvv.framework.types import Frame, FrameRecord, Measurement
+from mlauvv.framework.navigator import Step
+from mlauvv.framework.runcodec import (
+    _mat,
+    _num,
+    _vec,
+    decode_measurement,
+    encode_measurement,
+    jsonable,
+)
+from mlauvv.framework.runreader import (
+    MCAP_MAGIC,
+    START_METADATA,
+    RecordingWarning,
+    RunData,
+    read_run,
+    refuse_run,
+)
+from mlauvv.framework.types import Frame, FrameRecord
 
-MCAP_MAGIC = b"\x89MCAP0\r\n"
-START_METADATA = "mlauvv.start"
+__all__ = [
+    "MCAP_MAGIC",
+    "RecordingWarning",
+    "RunData",
+    "RunWriter",
+    "decode_measurement",
+    "encode_measurement",
+    "jsonable",
+    "package_versions",
+    "read_run",
+    "refuse_run",
+    "run_metadata",
+]
+
 PACKAGES = ("mlauvv", "numpy", "opencv-python-headless", "scikit-learn", "mcap", "protobuf")
-
-
-class RecordingWarning(UserWarning):
-    """A run file was read only in part (truncated or corrupt after some frames)."""
-
-
-# ------------------------------------------------------------------ JSON encoding
-
-
-def _num(x: Any) -> float | str | None:
-    """A float for JSON: NaN -> null, +-inf -> "Infinity"/"-Infinity" (strict JSON has neither)."""
-    v = float(x)
-    if math.isfinite(v):
-        return v
-    if math.isnan(v):
-        return None
-    return "Infinity" if v > 0 else "-Infinity"
-
-
-def _unnum(v: Any) -> float:
-    if v is None:
-        return math.nan
-    if isinstance(v, str):
-        return {"Infinity": math.inf, "-Infinity": -math.inf}.get(v, math.nan)
-    return float(v)
-
-
-def jsonable(obj: Any) -> Any:
-    """``obj`` as plain JSON values (numpy, tuples, paths and dataclasses converted)."""
-    if obj is None or isinstance(obj, (bool, str)):
-        return obj
-    if isinstance(obj, (int, np.integer)):
-        return int(obj)
-    if isinstance(obj, (float, np.floating)):
-        return _num(obj)
-    if isinstance(obj, np.bool_):
-        return bool(obj)
-    if isinstance(obj, np.ndarray):
-        return jsonable(obj.tolist())
-    if isinstance(obj, dict):
-        return {str(k): jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple, set, frozenset)):
-        return [jsonable(v) for v in obj]
-    if is_dataclass(obj) and not isinstance(obj, type):
-        return jsonable(asdict(obj))
-    return str(obj)  # a path, an enum, an object: its text is what a reader can use
-
-
-def _vec(a: Any) -> list | None:
-    return None if a is None else [_num(v) for v in np.asarray(a, float).reshape(-1)]
-
-
-def _mat(a: Any) -> list | None:
-    return None if a is None else [[_num(v) for v in row] for row in np.asarray(a, float)]
-
-
-def _unvec(v: Any) -> np.ndarray | None:
-    return None if v is None else np.array([_unnum(x) for x in v], dtype=float)
-
-
-def _unmat(v: Any) -> np.ndarray | None:
-    return None if v is None else np.array([[_unnum(x) for x in r] for r in v], dtype=float)
-
-
-def encode_measurement(m: Measurement, frame: int, seq: int) -> dict[str, Any]:
-    return {
-        "frame": int(frame),
-        "seq": int(seq),
-        "kind": m.kind,
-        "source": m.source,
-        "valid": bool(m.valid),
-        "reason": m.reason,
-        "position": _vec(m.position),
-        "covariance": _mat(m.covariance),
-        "confidence": _num(m.confidence),
-        "runtime_ms": _num(m.runtime_ms),
-        "fused": True,  # the navigator hands this very measurement (gated ones invalid) to the fuser
-        "extras": jsonable(m.extras),
-    }
-
-
-def decode_measurement(d: dict[str, Any]) -> Measurement:
-    return Measurement(
-        position=_unvec(d["position"]),
-        covariance=_unmat(d.get("covariance")),
-        confidence=_unnum(d.get("confidence")),
-        valid=bool(d["valid"]),
-        reason=d.get("reason", ""),
-        source=d.get("source", ""),
-        runtime_ms=_unnum(d.get("runtime_ms")),
-        kind=d.get("kind", "absolute"),
-        extras=dict(d.get("extras") or {}),
-    )
 
 
 def package_versions() -> dict[str, str]:
@@ -334,7 +266,11 @@ class RunWriter:
         )
         self._write_decision(step, index, t_ns)
         if step.vo is not None:
-            self._json(T.VO.topic, t_ns, encode_measurement(step.vo, step.frame, index))
+            vo = encode_measurement(step.vo, step.frame, index)
+            raw = getattr(step, "vo_raw", None)
+            # When the navigator coasts, ``vo`` is its substitute; the plugin's output rides along.
+            vo["raw"] = None if raw is None else encode_measurement(raw, step.frame, index)
+            self._json(T.VO.topic, t_ns, vo)
         self._json(T.FIX.topic, t_ns, encode_measurement(step.fix, step.frame, index))
         for f in step.faults:
             self._json(T.FAULT.topic, t_ns, {"seq": index, **jsonable(asdict(f))})
@@ -450,246 +386,3 @@ class RunWriter:
         if not ok:
             raise RecordingError(f"recording {self.path}: JPEG encoding failed")
         return buf.tobytes()
-
-
-# ------------------------------------------------------------------ reader
-
-
-@dataclass
-class RunData:
-    """A run read back: metadata and per-frame arrays/measurements in flying order."""
-
-    path: Path
-    metadata: dict[str, Any]
-    start: np.ndarray | None
-    local_origin: np.ndarray | None
-    frames: list[int] = field(default_factory=list)
-    names: list[str] = field(default_factory=list)
-    timestamps: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    truth: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
-    estimate: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
-    covariance: np.ndarray = field(default_factory=lambda: np.zeros((0, 2, 2)))
-    prediction: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
-    ess: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    status: list[str] = field(default_factory=list)
-    fixes: list[Measurement] = field(default_factory=list)
-    vo: list[Measurement | None] = field(default_factory=list)
-    choices: list[Choice] = field(default_factory=list)
-    faults: list[Fault] = field(default_factory=list)
-    stage_ms: list[dict[str, float]] = field(default_factory=list)
-    fusion: list[dict[str, Any]] = field(default_factory=list)
-    truncated: bool = False
-
-    def __len__(self) -> int:
-        return len(self.frames)
-
-    @property
-    def seed(self) -> int:
-        return int(self.metadata.get("seed", 0))
-
-    @property
-    def fuser_name(self) -> str:
-        return str((self.metadata.get("fuser") or {}).get("name", "nextpf"))
-
-    @property
-    def fuser_params(self) -> dict[str, Any]:
-        return dict((self.metadata.get("fuser") or {}).get("params") or {})
-
-    @property
-    def init_sigma_m(self) -> float:
-        return float(self.metadata.get("init_sigma_m", 5.0))
-
-    def steps(self):
-        """The run as navigator :class:`Step` objects (no images)."""
-        faults: dict[int, list[Fault]] = {}
-        for f in self.faults:
-            faults.setdefault(f.frame, []).append(f)
-        for i in range(len(self)):
-            yield Step(
-                frame=self.frames[i],
-                name=self.names[i],
-                timestamp=float(self.timestamps[i]),
-                truth=None if not np.isfinite(self.truth[i]).all() else self.truth[i].copy(),
-                choice=self.choices[i],
-                fix=self.fixes[i],
-                vo=self.vo[i],
-                prediction=self.prediction[i].copy(),
-                estimate=self.estimate[i].copy(),
-                covariance=self.covariance[i].copy(),
-                ess=float(self.ess[i]),
-                fusion_status=self.status[i],
-                stage_ms=dict(self.stage_ms[i]),
-                faults=faults.get(self.frames[i], []),
-            )
-
-    def flight_log(self):
-        """A :class:`~mlauvv.framework.flyrun.FlightLog` as ``fly`` would have kept it."""
-        from mlauvv.framework.flyrun import FlightLog
-
-        log = FlightLog()
-        for s in self.steps():
-            log.add(s)
-        log.start = None if self.start is None else self.start.copy()
-        return log
-
-
-def refuse_run(
-    run: RunData,
-    *,
-    fuser: str | None = None,
-    params: dict[str, Any] | None = None,
-    seed: int | None = None,
-) -> np.ndarray:
-    """Fuse the logged measurements again: ``(N, 2)`` estimates.
-
-    Defaults are the logged fuser, parameters and seed, which reproduce ``run.estimate``
-    exactly; ``params`` override single parameters of the logged ones (when ``fuser`` names
-    another fuser, only ``params`` are used).
-    """
-    from mlauvv.framework.flyrun import refuse
-
-    if len(run) == 0:
-        raise DataError(f"replay {run.path}: the run has no complete frame to replay")
-    if run.start is None:
-        raise RecordingError(f"replay {run.path}: the run records no start position")
-    name = fuser or run.fuser_name
-    base = run.fuser_params if name == run.fuser_name else {}
-    return refuse(
-        run.flight_log(),
-        fuser=name,
-        params={**base, **(params or {})},
-        seed=run.seed if seed is None else int(seed),
-        init_sigma_m=run.init_sigma_m,
-    )
-
-
-def _records(path: Path):
-    """``(records, complete, error)``: every record read before the end or the first fault."""
-    out, error, complete = [], "", False
-    with open(path, "rb") as fh:
-        try:
-            for rec in StreamReader(fh, validate_crcs=True).records:
-                out.append(rec)
-                if isinstance(rec, Footer):
-                    complete = True
-        # A killed run ends anywhere: inside a record, a chunk (CRC/zstd fails) or the footer.
-        # Whatever the reader raised, everything before it is good.
-        except Exception as exc:
-            error = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
-    return out, complete and not error, error
-
-
-def read_run(path: str | Path) -> RunData:
-    """Read an mlauvv run file (see :class:`RunWriter`).
-
-    A truncated or partly corrupt file yields the frames before the damage with a
-    :class:`RecordingWarning` naming the file and the count; a file that is not MCAP, or an
-    MCAP without the ``mlauvv`` metadata record, raises :class:`RecordingError`.
-    """
-    p = Path(path)
-    try:
-        with open(p, "rb") as fh:
-            head = fh.read(len(MCAP_MAGIC))
-    except OSError as exc:
-        raise RecordingError(f"replay: cannot read {p}: {exc}", path=p) from exc
-    if head != MCAP_MAGIC:
-        raise RecordingError(f"{p}: not an MCAP file (bad magic bytes)", path=p)
-    records, complete, error = _records(p)
-    meta: dict[str, Any] | None = None
-    start_md: dict[str, str] = {}
-    topics: dict[int, str] = {}
-    by_topic: dict[str, list[dict]] = {t.topic: [] for t in T.JSON_TOPICS}
-    for rec in records:
-        if isinstance(rec, Metadata):
-            if rec.name == T.METADATA_NAME and rec.metadata.get("format") == T.RUN_FORMAT:
-                meta = dict(rec.metadata)
-            elif rec.name == START_METADATA:
-                start_md = dict(rec.metadata)
-        elif isinstance(rec, Channel):
-            topics[rec.id] = rec.topic
-        elif isinstance(rec, Message):
-            topic = topics.get(rec.channel_id)
-            if topic in by_topic:
-                by_topic[topic].append(json.loads(rec.data))
-    if meta is None and error:
-        raise RecordingError(
-            f"{p}: truncated or corrupt before its '{T.METADATA_NAME}' run metadata ({error}); "
-            "nothing can be recovered",
-            path=p,
-        )
-    if meta is None:
-        raise RecordingError(
-            f"{p}: an MCAP file but not an mlauvv run (no '{T.METADATA_NAME}' metadata record "
-            f"with format {T.RUN_FORMAT!r})",
-            path=p,
-        )
-    version = int(meta.pop("version", "0"))
-    if version > T.RUN_VERSION:
-        raise RecordingError(f"{p}: run format version {version} is newer than this mlauvv's "
-                             f"({T.RUN_VERSION}); upgrade mlauvv", path=p)  # fmt: skip
-    meta.pop("format", None)
-    try:
-        md = {k: json.loads(v) for k, v in meta.items()}
-    except json.JSONDecodeError as exc:
-        raise RecordingError(f"{p}: run metadata is not valid JSON: {exc}", path=p) from exc
-    run = _assemble(p, md, start_md, by_topic)
-    if not complete:
-        run.truncated = True
-        warnings.warn(
-            f"{p}: truncated or damaged MCAP ({error or 'no footer'}); recovered "
-            f"{len(run)} complete frames",
-            RecordingWarning,
-            stacklevel=2,
-        )
-    return run
-
-
-def _assemble(p: Path, md: dict, start_md: dict, by_topic: dict[str, list[dict]]) -> RunData:
-    def index(topic: str) -> dict[int, dict]:
-        return {int(m["seq"]): m for m in by_topic[topic]}
-
-    fr, fus, fix, vo, dec = (index(t.topic) for t in (T.FRAME, T.FUSION, T.FIX, T.VO, T.DECISION))
-    n = 0
-    while n in fus and n in fr and n in fix and n in dec:
-        n += 1
-    start = _unvec(json.loads(start_md["start"])) if "start" in start_md else None
-    origin = start_md.get("local_origin")
-    run = RunData(p, md, start, None if origin is None else _unvec(json.loads(origin)))
-    run.frames = [int(fr[i]["frame"]) for i in range(n)]
-    run.names = [str(fr[i].get("name", "")) for i in range(n)]
-    run.timestamps = np.array([float(fr[i]["timestamp"]) for i in range(n)], dtype=float)
-    nan2 = [None, None]
-    run.truth = np.array([_unvec(fr[i]["truth"] or nan2) for i in range(n)]).reshape(n, 2)
-    run.estimate = np.array([_unvec(fus[i]["mean"]) for i in range(n)]).reshape(n, 2)
-    run.covariance = np.array([_unmat(fus[i]["covariance"]) for i in range(n)]).reshape(n, 2, 2)
-    run.prediction = np.array(
-        [_unvec(fus[i].get("prediction") or fus[i]["mean"]) for i in range(n)]
-    ).reshape(n, 2)
-    run.ess = np.array([_unnum(fus[i].get("ess")) for i in range(n)], dtype=float)
-    run.status = [str(fus[i].get("status", "")) for i in range(n)]
-    run.fusion = [fus[i] for i in range(n)]
-    run.fixes = [decode_measurement(fix[i]) for i in range(n)]
-    run.vo = [decode_measurement(vo[i]) if i in vo else None for i in range(n)]
-    run.stage_ms = [dict(fr[i].get("stage_ms") or {}) for i in range(n)]
-    for i in range(n):
-        d = dec[i]
-        names = tuple(d.get("feature_order") or d.get("features") or ())
-        feats = d.get("features") or {}
-        run.choices.append(
-            Choice(
-                pipeline=str(d["pipeline"]),
-                features=np.array([_unnum(feats[k]) for k in names]) if names else None,
-                feature_names=names,
-                probabilities={k: _unnum(v) for k, v in (d.get("probabilities") or {}).items()},
-                runtime_ms=_unnum(d.get("runtime_ms")),
-            )
-        )
-    run.faults = [
-        Fault(int(f["frame"]), str(f["stage"]), str(f.get("plugin", "")), str(f["error"]))
-        for f in by_topic[T.FAULT.topic]
-        if int(f.get("seq", 0)) < n
-    ]
-    if run.start is None and n:
-        # The navigator's default start is the first frame's truth.
-        run.start = run.truth[0].copy() if np.isfinite(run.truth[0]).all() else None
-    return run

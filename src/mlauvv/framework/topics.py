@@ -48,6 +48,10 @@ _MEASUREMENT = {
         "runtime_ms": _NUM,
         "fused": {"type": "boolean", "description": "handed to the fuser as is (not gated)"},
         "extras": {"type": "object"},
+        "raw": {
+            "type": ["object", "null"],
+            "description": "VO only: the plugin's own output when the navigator coasted",
+        },
     },
     "required": ["frame", "seq", "kind", "source", "valid", "reason", "position", "fused"],
 }
