@@ -47,8 +47,10 @@ def resolve_threshold(gray: np.ndarray, threshold: int | None) -> int:
 def binarise(image: np.ndarray, threshold: int | None = None, *, name: str = "image") -> np.ndarray:
     """``(H, W)`` uint8 gray (or BGR) -> ``(H, W)`` uint8 in {0, 1}: ``gray > threshold``."""
     gray = as_gray(image, name=name)
-    thr = resolve_threshold(gray, threshold)
-    return (gray > thr).view(np.uint8)
+    if threshold is None:  # Otsu's threshold and the binary image in one OpenCV pass
+        _, binary = cv2.threshold(gray, 0, 1, cv2.THRESH_BINARY | cv2.THRESH_OTSU)
+        return binary
+    return (gray > resolve_threshold(gray, threshold)).view(np.uint8)
 
 
 def check_binary(binary: np.ndarray, *, name: str = "binary image") -> np.ndarray:

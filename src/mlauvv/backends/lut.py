@@ -72,7 +72,8 @@ def apply_lut(binary: np.ndarray, lut: np.ndarray) -> np.ndarray:
     m64 = -(-h * s // 8)  # words covering the H * S output positions
     n64 = m64 + -(-2 * s // 8) + 1  # plus the two rows below
     buf = np.zeros(8 * n64 + 8, np.uint8)
-    buf[: (h + 2) * s] = cv2.copyMakeBorder(b, 1, 1, 1, 1, cv2.BORDER_REPLICATE).ravel()
+    padded = buf[: (h + 2) * s].reshape(h + 2, s)
+    cv2.copyMakeBorder(b, 1, 1, 1, 1, cv2.BORDER_REPLICATE, dst=padded)
     row3 = _words(buf, n64, 0) << np.uint64(2)  # left, centre, right -> bits 2, 1, 0
     row3 |= _words(buf, n64, 1) << np.uint64(1)
     row3 |= _words(buf, n64, 2)
