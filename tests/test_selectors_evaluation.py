@@ -77,6 +77,16 @@ def test_protocol_across_flights(data):
     other = SelectionData.from_table(table).with_features(feats)
     rep = run_protocol(data, val_data=other, splits=(0.7,), params=FAST, selectors=("mlp",))
     assert rep.n_val == len(other)
+    # Each table defaults its invalid-fix penalty to its own worst error; the protocol charges
+    # both the larger one, so the same failure costs the same in training and validation.
+    valid = other.valid.copy()
+    valid[0, 0] = False
+    other_inv = type(other)(**{**other.__dict__, "valid": valid}).recost(type(other.criteria)())
+    worst = max(data.criteria.invalid_error_m, other_inv.criteria.invalid_error_m)
+    rep = run_protocol(data, val_data=other_inv, splits=(0.7,), selectors=(), params=FAST)
+    assert rep.fixed_error[other.pipelines[0]] == pytest.approx(
+        other.error_filled[1:, 0].sum() + worst
+    )
     with pytest.raises(DataError, match="pipelines"):
         run_protocol(data, val_data=other.subset([0]).__class__.from_table(
             table[table.pipeline != PIPELINES[0]]).with_features(feats), splits=(0.7,))  # fmt: skip

@@ -82,6 +82,16 @@ def test_mlp_has_one_hidden_layer_of_21_and_learns_the_classes(problem):
     np.testing.assert_array_equal(again.predict_proba(d.X), p)
 
 
+def test_mlp_records_non_convergence_instead_of_warning(problem):
+    import warnings
+
+    d, y = problem
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert MLPSelector(max_iter=2).fit(d.X, y).converged_ is False
+        assert MLPSelector().fit(d.X, y).converged_ is True
+
+
 @pytest.mark.parametrize("structure,scoring", [("ga", "bic"), ("ga", "k2"), ("hill-climb", "bic")])
 def test_bayes_net_learns_the_classes(problem, structure, scoring):
     d, y = problem

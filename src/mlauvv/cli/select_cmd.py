@@ -278,14 +278,8 @@ def select_eval_command(
     data = load_data(table, features_table=features_table, flight=flight, **kw)
     vdata = None
     if val_table is not None:
+        # run_protocol charges both flights one penalty for an invalid fix.
         vdata = load_data(val_table, features_table=val_features_table, flight=val_flight, **kw)
-        if invalid_error is None:
-            # One penalty for both flights, or the same failure would cost differently.
-            from dataclasses import replace
-
-            pen = max(data.criteria.invalid_error_m, vdata.criteria.invalid_error_m)
-            data = data.recost(replace(data.criteria, invalid_error_m=pen))
-            vdata = vdata.recost(replace(vdata.criteria, invalid_error_m=pen))
     try:
         split_list = [float(s) for s in splits.split(",") if s.strip()]
     except ValueError:

@@ -17,7 +17,7 @@ validating on all of ``val_data``.
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -193,6 +193,13 @@ def run_protocol(
             )
         if val_data.feature_names != data.feature_names:
             raise DataError("validation and training features differ in names")
+        pen_a, pen_b = data.criteria.invalid_error_m, val_data.criteria.invalid_error_m
+        if pen_a != pen_b:
+            # Each table defaults its penalty to its own worst error; one penalty for both, or
+            # the same failure would cost differently in training and validation.
+            pen = max(pen_a, pen_b)
+            data = data.recost(replace(data.criteria, invalid_error_m=pen))
+            val_data = val_data.recost(replace(val_data.criteria, invalid_error_m=pen))
         pool, vdata = None, val_data
     names = list(dict.fromkeys([*selectors, "single-best", "oracle", "random"]))
     results: list[SelectorResult] = []

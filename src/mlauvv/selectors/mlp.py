@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import warnings
 from typing import Any
 
 import numpy as np
+from sklearn.exceptions import ConvergenceWarning
 from sklearn.neural_network import MLPClassifier
 from sklearn.pipeline import Pipeline
 from sklearn.preprocessing import LabelBinarizer, StandardScaler
@@ -50,7 +52,15 @@ class MLPSelector(SelectorBase):
             max_iter=self.max_iter,
             random_state=resolve_seed(self.random_state),
         )
-        self.model_ = Pipeline([("scale", StandardScaler()), ("mlp", mlp)]).fit(X, y)
+        with warnings.catch_warnings(record=True) as caught:
+            # Not converging within max_iter is common on noisy selection targets and is no
+            # error; it is kept in converged_ rather than printed on every fit.
+            warnings.simplefilter("always", ConvergenceWarning)
+            self.model_ = Pipeline([("scale", StandardScaler()), ("mlp", mlp)]).fit(X, y)
+        self.converged_ = not any(issubclass(w.category, ConvergenceWarning) for w in caught)
+        for w in caught:
+            if not issubclass(w.category, ConvergenceWarning):
+                warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
         self.classes_ = self.model_.classes_
         return self
 
