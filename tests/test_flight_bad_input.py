@@ -169,6 +169,7 @@ def test_bad_position_cell_in_an_imported_gps_csv(tmp_path, capsys):
     with pytest.raises(DataError, match=msg):
         import_flight(d, poses="gps.csv")
     assert re.search(msg, cli_error(capsys, "flight", "import", str(d), "--poses", "gps.csv"))
+    assert re.search(msg, cli_error(capsys, "flight", "import", str(d)))  # found, not skipped
 
 
 # --- reference without georeference ----------------------------------------------------------

@@ -41,7 +41,13 @@ import numpy as np
 from mlauvv.datasets import tomlw
 from mlauvv.datasets.manifest import FORMAT, MANIFEST_NAME, VERSION
 from mlauvv.datasets.poses import write_poses_csv
-from mlauvv.datasets.sources import SourcePose, guess_camera, poses_from_exif, read_gps_csv
+from mlauvv.datasets.sources import (
+    SourcePose,
+    find_pose_source,
+    guess_camera,
+    user_path,
+    walk,
+)
 from mlauvv.datasets.track import altitude_prior, heading_prior, measure_pair_motion
 from mlauvv.datasets.utm import latlon_to_utm, parse_utm_epsg, utm_epsg, utm_zone
 from mlauvv.errors import DataError, GeoreferenceError, InputError, MlauvvError
@@ -110,7 +116,7 @@ def import_flight(
     notes: dict[str, str] = {"imported_from": str(root.resolve())}
     ref_path, ref = _find_reference(root, reference, notes)
     frame_paths = _find_frames(root, frames, exclude={ref_path} if ref_path else set())
-    rows, pose_source = _find_poses(root, poses, frame_paths, skip={poses_out}, warn=warn)
+    rows, pose_source = find_pose_source(root, poses, frame_paths, skip={poses_out}, warn=warn)
     notes["pose_source"] = pose_source
     frame_paths, rows = _pair_rows(frame_paths, rows, warn)
     times, order = _times(rows, interval, notes, warn)
@@ -237,24 +243,6 @@ def _rel(p: Path, base: Path) -> str:
         return p.as_posix()
 
 
-def _user_path(root: Path, given: str | Path, what: str) -> Path:
-    p = Path(given).expanduser()
-    for cand in [p] if p.is_absolute() else [root / p, p]:
-        if cand.is_file():
-            return cand
-    raise DataError(
-        f"{what} not found: {given} (looked in {root} and the working directory)", path=p
-    )
-
-
-def _walk(root: Path, suffixes: tuple[str, ...], depth: int = 2) -> list[Path]:
-    out = []
-    for level in range(depth + 1):
-        pattern = "/".join(["*"] * (level + 1))
-        out += [p for p in root.glob(pattern) if p.is_file() and p.suffix.lower() in suffixes]
-    return sorted(out)
-
-
 def _is_geotiff(p: Path) -> bool:
     if p.suffix.lower() not in (".tif", ".tiff"):
         return False
@@ -270,10 +258,10 @@ def _is_geotiff(p: Path) -> bool:
 
 def _find_reference(root: Path, given, notes) -> tuple[Path | None, ReferenceMap | None]:
     if given is not None:
-        p = _user_path(root, given, "reference image")
+        p = user_path(root, given, "reference image")
         return p, ReferenceMap.from_file(p)  # raises GeoreferenceError naming p if it has none
-    geotiffs = [p for p in _walk(root, (".tif", ".tiff")) if _is_geotiff(p)]
-    world = [p for p in _walk(root, IMAGE_SUFFIXES) if find_world_file(p) is not None]
+    geotiffs = [p for p in walk(root, (".tif", ".tiff")) if _is_geotiff(p)]
+    world = [p for p in walk(root, IMAGE_SUFFIXES) if find_world_file(p) is not None]
     found = geotiffs + [p for p in world if p not in geotiffs]
     if not found:
         return None, None
@@ -291,7 +279,7 @@ def _find_frames(root: Path, pattern: str | None, exclude: set[Path]) -> list[Pa
             raise DataError(f"--frames {pattern!r} matches no file in {root}", path=root)
         return paths
     by_dir: dict[Path, list[Path]] = {}
-    for p in _walk(root, IMAGE_SUFFIXES):
+    for p in walk(root, IMAGE_SUFFIXES):
         if p in exclude or find_world_file(p) is not None or _is_geotiff(p):
             continue
         by_dir.setdefault(p.parent, []).append(p)
@@ -303,42 +291,6 @@ def _find_frames(root: Path, pattern: str | None, exclude: set[Path]) -> list[Pa
         )
     best = max(sorted(by_dir), key=lambda d: len(by_dir[d]))
     return by_dir[best]
-
-
-def _csv_score(rows: list[SourcePose], names: set[str]) -> int:
-    return sum(
-        1
-        for r in rows
-        if Path(r.file.replace("\\", "/")).name in names
-        and ((r.easting is not None and r.northing is not None) or r.lat is not None)
-    )
-
-
-def _find_poses(root, given, frame_paths, *, skip, warn) -> tuple[list[SourcePose], str]:
-    names = {p.name for p in frame_paths}
-    if given is not None:
-        p = _user_path(root, given, "poses CSV")
-        rows, cols = read_gps_csv(p)
-        return rows, f"{p.name} (columns {', '.join(sorted(set(cols.values())))})"
-    best = None
-    for p in _walk(root, (".csv",)):
-        if p.resolve() in {s.resolve() for s in skip}:
-            continue
-        try:
-            rows, cols = read_gps_csv(p)
-        except DataError:  # not a pose log (no file column, bad cell): look at the next one
-            continue
-        score = _csv_score(rows, names)
-        if score and (best is None or score > best[0]):
-            best = (score, p, rows, cols)
-    if best is not None:
-        _, p, rows, cols = best
-        used = ", ".join(sorted(set(cols.values())))
-        return rows, f"{p.relative_to(root).as_posix()} (columns {used})"
-    rows = poses_from_exif(frame_paths)
-    if not any(r.lat is not None for r in rows):
-        warn(f"no GPS CSV and no EXIF GPS in {root}: the flight has no positions")
-    return rows, "EXIF GPS of the frames"
 
 
 def _pair_rows(frame_paths, rows, warn) -> tuple[list[Path], list[SourcePose]]:

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import csv
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from datetime import datetime
 from pathlib import Path
@@ -269,3 +270,95 @@ def guess_camera(
         source="; ".join(how),
         defaulted=tuple(defaulted),
     )
+
+
+def user_path(root: Path, given: str | Path, what: str) -> Path:
+    """An option's file: absolute, or relative to ``root``, or to the working directory."""
+    p = Path(given).expanduser()
+    for cand in [p] if p.is_absolute() else [root / p, p]:
+        if cand.is_file():
+            return cand
+    raise DataError(
+        f"{what} not found: {given} (looked in {root} and the working directory)", path=p
+    )
+
+
+def walk(root: Path, suffixes: tuple[str, ...], depth: int = 2) -> list[Path]:
+    """Files under ``root`` (``depth`` folders deep) whose suffix is one of ``suffixes``."""
+    out = []
+    for level in range(depth + 1):
+        pattern = "/".join(["*"] * (level + 1))
+        out += [p for p in root.glob(pattern) if p.is_file() and p.suffix.lower() in suffixes]
+    return sorted(out)
+
+
+def _csv_score(rows: list[SourcePose], names: set[str]) -> int:
+    return sum(
+        1
+        for r in rows
+        if Path(r.file.replace("\\", "/")).name in names
+        and ((r.easting is not None and r.northing is not None) or r.lat is not None)
+    )
+
+
+_FIELD_ATTR = {"width": "size", "height": "size"}
+
+
+def _used_columns(rows: list[SourcePose], cols: dict[str, str]) -> str:
+    """The CSV columns that gave a value to at least one row."""
+    used = {
+        col
+        for f, col in cols.items()
+        if any(getattr(r, _FIELD_ATTR.get(f, f)) is not None for r in rows)
+    }
+    return ", ".join(sorted(used))
+
+
+def _looks_like_pose_log(path: Path) -> bool:
+    try:
+        with path.open(newline="", encoding="utf-8-sig") as fh:
+            header = next(csv.reader(fh), [])
+    except (OSError, UnicodeDecodeError):
+        return False
+    cols = detect_columns(header)
+    has_utm = "easting" in cols and "northing" in cols
+    return "file" in cols and (has_utm or ("lat" in cols and "lon" in cols))
+
+
+def find_pose_source(
+    root: Path,
+    given: Path | str | None,
+    frame_paths: list[Path],
+    *,
+    skip: set[Path],
+    warn: Callable[[str], None],
+) -> tuple[list[SourcePose], str]:
+    """The pose rows of the frames and a sentence naming their source.
+
+    ``given`` (relative to ``root`` or the working directory) is read as it is. Otherwise the
+    CSV under ``root`` (two levels deep, except ``skip``) whose rows name the most frames with
+    a position wins; without one, the frames' EXIF GPS.
+    """
+    names = {p.name for p in frame_paths}
+    if given is not None:
+        p = user_path(root, given, "poses CSV")
+        rows, cols = read_gps_csv(p)
+        return rows, f"{p.name} (columns {_used_columns(rows, cols)})"
+    best = None
+    skip = {s.resolve() for s in skip}
+    for p in walk(root, (".csv",)):
+        # A CSV with file names and positions is a pose log: its bad cells are errors, not a
+        # reason to look elsewhere.
+        if p.resolve() in skip or not _looks_like_pose_log(p):
+            continue
+        rows, cols = read_gps_csv(p)
+        score = _csv_score(rows, names)
+        if score and (best is None or score > best[0]):
+            best = (score, p, rows, cols)
+    if best is not None:
+        _, p, rows, cols = best
+        return rows, f"{p.relative_to(root).as_posix()} (columns {_used_columns(rows, cols)})"
+    rows = poses_from_exif(frame_paths)
+    if not any(r.lat is not None for r in rows):
+        warn(f"no GPS CSV and no EXIF GPS in {root}: the flight has no positions")
+    return rows, "EXIF GPS of the frames"
