@@ -132,6 +132,7 @@ def test_missing_features_is_a_clear_error(tmp_path, capsys):
         (["--target", "pixel"], "unknown target"),
         (["--split", "0.9"], "split"),
         (["--cv", "1"], "--cv 1"),
+        (["--selector", "oracle"], "cannot be deployed"),
     ],
 )
 def test_bad_train_options(tables, tmp_path, capsys, args, match):

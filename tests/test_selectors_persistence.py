@@ -85,6 +85,20 @@ def test_load_selector_is_what_the_navigator_needs(saved, data):
     assert sel.target_ == "class" and sel.class_map_ is not None
 
 
+@pytest.mark.parametrize("name", ["mlp", "bayes-net"])
+def test_navigator_chooser_runs_a_loaded_model(saved, name):
+    from types import SimpleNamespace
+
+    from mlauvv.framework.navigator import SelectorChooser
+
+    chooser = SelectorChooser.from_model(load_model(saved[name]))
+    frame = SimpleNamespace(gray=(np.arange(288 * 360) % 199).astype(np.uint8).reshape(288, 360))
+    choice = chooser.choose(frame)
+    assert choice.pipeline in chooser.candidates
+    assert choice.feature_names[0] == "mean" and choice.features.shape == (8,)
+    assert sum(choice.probabilities.values()) == pytest.approx(1.0)
+
+
 def test_bayes_net_file_holds_structure_bins_and_cpds(saved):
     doc = json.loads(saved["bayes-net"].read_text())
     state = doc["state"]

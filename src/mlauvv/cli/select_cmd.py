@@ -171,6 +171,11 @@ def train_command(
         table, features_table=features_table, flight=flight, spec=spec, criteria=criteria,
         invalid_error=invalid_error, drop_incomplete=drop_incomplete,
     )  # fmt: skip
+    if getattr(_factory(selector), "needs_costs_to_predict", False):
+        raise ConfigError(
+            f"selector {selector!r} reads the performance table at predict time and cannot be "
+            "deployed from a model file; compare it with 'mlauvv select-eval'"
+        )
     params = _parse_params(param)
     if "random_state" not in params and "random_state" in _param_names(selector):
         params["random_state"] = seed
@@ -219,10 +224,14 @@ def train_command(
     console.print(f"model -> {out}")
 
 
-def _param_names(selector: str) -> list[str]:
+def _factory(selector: str):
     from mlauvv.framework.registry import registries
 
-    factory = registries().selectors[selector].factory
+    return registries().selectors[selector].factory
+
+
+def _param_names(selector: str) -> list[str]:
+    factory = _factory(selector)
     return list(factory._get_param_names()) if hasattr(factory, "_get_param_names") else []
 
 
