@@ -46,6 +46,8 @@ def test_replay_without_options_rescores_the_log(capsys, run_file):
         f"{fused.max:.2f}",
     ]
     assert "replayed" not in out
+    q1 = ErrorStats.of(refuse_run(read_run(path), params={"q": 1.0}), truth)
+    assert _row(out, "nextpf q=1 (re-fused)")[0] == f"{q1.mean:.2f}"
 
 
 def test_replay_with_the_logged_seed_says_it_reproduces_exactly(capsys, run_file):

@@ -32,8 +32,8 @@ def _fmt(v: float, digits: int = 2) -> str:
 def table3(rows: list[TableRow], title: str) -> Table:
     """The papers' Table 3 for one run: mean, median and max position error per method."""
     t = Table(title=title, title_justify="left")
-    for name in ("method", "mean (m)", "median (m)", "max (m)", "RMSE (m)", "frames"):
-        t.add_column(name, justify="left" if name == "method" else "right")
+    for name in ("estimator", "mean (m)", "median (m)", "max (m)", "RMSE (m)", "frames"):
+        t.add_column(name, justify="left" if name == "estimator" else "right")
     for r in rows:
         s = r.stats
         t.add_row(r.method, _fmt(s.mean), _fmt(s.median), _fmt(s.max), _fmt(s.rmse), str(s.count))
@@ -111,7 +111,13 @@ def replay(
     logged = _describe(run.fuser_name, run.fuser_params, run.seed)
     extra = {f"fused, logged: {logged}": run.estimate}
     console.print(f"{run_path}: {len(run)} frames{' (truncated)' if run.truncated else ''}")
-    if any(v is not None for v in (q, particles, fuser, seed, gate_chi2)):
+    options = (q, particles, fuser, seed, gate_chi2)
+    if all(v is None for v in options) and run.fuser_name == "nextpf":
+        if float(run.fuser_params.get("q", 1.0)) != 1.0:
+            # As 'mlauvv fly' prints it: the Gaussian PF (q = 1) on the same measurements.
+            q1 = refuse_run(run, params={"q": 1.0})
+            extra = {"nextpf q=1 (re-fused)": q1, **extra}
+    if any(v is not None for v in options):
         name, params = replay_choice(run, fuser=fuser, q=q, particles=particles)
         s = run.seed if seed is None else seed
         gate = _gate(run, gate_chi2)
