@@ -5,7 +5,7 @@
 path's shape is fixed and :class:`Placed` moves it to where it sees every land-cover class. Its
 frame interval is 1000 m / 3 m/s / 1442 ≈ 0.231 s (about 4.3 frames/s). ``small`` is a 48-frame
 flight over a 300x240 m world for tests and demos; its path is planned on the scene (:func:`tour`)
-so that it meets every land-cover class whatever the seed.
+to meet every land-cover class (seed 0 does; a few seeds miss one class, e.g. 5 and 13).
 """
 
 from __future__ import annotations
@@ -168,10 +168,11 @@ class Placed:
 
 
 def tour(scene: Scene, *, margin: float = 32.0, leg: float = 35.0) -> Trajectory:
-    """A path through every land-cover class, in the order smooth,
-    building, crossroad, road, about ``leg`` metres apart: found on the footprint label map
-    around the crossing nearest the world centre. Waypoints stay ``margin`` metres inside the
-    world so that the frame footprints do too."""
+    """A path through every land-cover class, in the order smooth, building, crossroad, road,
+    about ``leg`` metres apart, found on the footprint label map around the crossing nearest
+    the world centre; then on to the world's edge and its farthest corner so that longer
+    flights fit. Waypoints stay ``margin`` metres inside the world so that the frame footprints
+    do too."""
     cfg = scene.config
     lo, hi = np.array([margin, margin]), np.array([cfg.width_m - margin, cfg.height_m - margin])
     # Inner square for the classes a frame must contain, outer one for smooth (which must not).
