@@ -103,3 +103,18 @@ def test_bad_sigma_and_covariance_are_refused():
         qg.logpdf_2d(np.zeros((3, 2)), np.array([[1.0, 2.0], [2.0, 1.0]]), 1.0)
     with pytest.raises(InputError, match=r"\(N, 2\)"):
         qg.logpdf_2d(np.zeros(3), np.eye(2), 1.0)
+
+
+@pytest.mark.parametrize("q", [0.3, 0.8, 1.0, 1.5, 2.57])
+def test_sigma_is_the_escort_standard_deviation_of_the_papers_definition(q):
+    """sigma^2 = int x^2 p^q / int p^q (the paper's definition below eq. 8)."""
+    sigma = 2.0
+    half = qg.support_halfwidth(q, sigma)
+    lo, hi = (-half, half) if math.isfinite(half) else (-np.inf, np.inf)
+
+    def escort(k):
+        return integrate.quad(lambda x: x**k * float(qg.pdf(x, q, sigma)) ** q, lo, hi, limit=400)[
+            0
+        ]
+
+    assert escort(2) / escort(0) == pytest.approx(sigma**2, rel=1e-5)
