@@ -224,12 +224,19 @@ def mlp_search(
     seed: int = typer.Option(0, help="Seed of the search RNG."),
     particles: int = typer.Option(3, help="MPCA particles."),
     max_epochs: int = typer.Option(150, help="Epoch limit of each candidate's training."),
+    early_stop: bool = typer.Option(
+        True,
+        help="Stop each training at margin 0.5 and charge its epochs in J; --no-early-stop "
+        "trains every candidate max_epochs (a smoother J, no epoch term).",
+    ),
     compare_random: bool = typer.Option(
         False, "--compare-random", help="Also run random search with the same budget."
     ),
 ) -> None:
     """MPCA search of hidden neurons, learning rate, momentum and activation (paper Table 1)."""
-    fun = EdgeMLPFunctional(max_epochs=max_epochs)
+    fun = EdgeMLPFunctional(
+        max_epochs=max_epochs, early_stop=early_stop, c_epochs=1.0 if early_stop else 0.0
+    )
     methods = ["mpca", "random"] if compare_random else ["mpca"]
     found = {
         m: search_edge_mlp(
@@ -257,6 +264,7 @@ def mlp_search(
     best.network.meta["command"] = (
         f"mlauvv mlp search --out {out} --budget {budget} --seed {seed} "
         f"--particles {particles} --max-epochs {max_epochs}"
+        + ("" if early_stop else " --no-early-stop")
     )
     if best.accuracy < 1.0:
         console.print(f"[yellow]warning:[/] the best network classifies {best.accuracy:.4f}")
