@@ -5,18 +5,25 @@ Measurements come from :func:`mlauvv.framework.simulate.simulate_sequence` (fixe
 resampling happens as often as in a real flight. The reference operation, timed in the same
 run and on the same particle count, is one ``(M, 2) @ (2, 2)`` product plus ``np.exp`` of
 ``M`` floats (the irreducible numpy work a vectorised step cannot avoid), so the ratio is
-comparable across machines. The median over repeats of the per-frame mean is reported.
+comparable across machines. The median over repeats of the per-frame mean is reported. Times
+are CPU seconds of this process (``time.process_time``; BLAS on one thread), which a busy shared
+machine disturbs less than wall time.
 """
 
 from __future__ import annotations
 
-import argparse
-import time
+import os
 
-import numpy as np
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
 
-from mlauvv.framework.registry import registries
-from mlauvv.framework.simulate import simulate_sequence
+import argparse  # noqa: E402
+import time  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+from mlauvv.framework.registry import registries  # noqa: E402
+from mlauvv.framework.simulate import simulate_sequence  # noqa: E402
 
 QS = (0.5, 1.0, 2.57)
 
@@ -32,13 +39,13 @@ def time_filter(q: float, particles: int, frames: int, repeat: int) -> dict[str,
         tp = tu = te = 0.0
         resampled = 0
         for s in seq[1:]:
-            t0 = time.perf_counter()
+            t0 = time.process_time()
             f.predict(s.displacement)
-            t1 = time.perf_counter()
+            t1 = time.process_time()
             f.update(s.fix)
-            t2 = time.perf_counter()
+            t2 = time.process_time()
             f.estimate()
-            t3 = time.perf_counter()
+            t3 = time.process_time()
             tp, tu, te = tp + t1 - t0, tu + t2 - t1, te + t3 - t2
             resampled += bool(f.last_resampled_)
         for k, v in (("predict", tp), ("update", tu), ("estimate", te), ("step", tp + tu + te)):
@@ -54,11 +61,11 @@ def time_reference(particles: int, frames: int, repeat: int) -> float:
     a = np.array([[1.0, 0.2], [0.0, 0.9]])
     per = []
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         for _ in range(frames):
             y = x @ a.T
             np.exp(-0.5 * y[:, 0])
-        per.append(1e6 * (time.perf_counter() - t0) / frames)
+        per.append(1e6 * (time.process_time() - t0) / frames)
     return float(np.median(per))
 
 

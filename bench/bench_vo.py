@@ -13,7 +13,9 @@ Run: ``python bench/bench_vo.py [--synthetic-pairs 20] [--brighton-pairs 6] [--s
 
 Real data come from ``$MLAUVV_DATA`` or ``../shared/data`` and are skipped when absent. The
 reference operation is ``cv2.ORB_create().detectAndCompute`` on the first synthetic frame,
-timed in the same run, so runtimes are also given as a ratio.
+timed in the same run, so runtimes are also given as a ratio. Times are CPU seconds of this
+process (``time.process_time``, OpenCV on one thread), which a busy shared machine disturbs
+less than wall time.
 """
 
 from __future__ import annotations
@@ -98,9 +100,9 @@ def evaluate(pairs, *, magnitude_only: bool) -> dict[tuple[str, str], tuple[floa
             vo = registries().vo.create(est, model=model)
             errs, bad, ms = [], 0, []
             for a, b, truth in pairs:
-                t0 = time.perf_counter()
+                t0 = time.process_time()
                 m = vo.estimate(a, b)
-                ms.append(1e3 * (time.perf_counter() - t0))
+                ms.append(1e3 * (time.process_time() - t0))
                 if not m.valid:
                     bad += 1
                     continue
@@ -135,10 +137,10 @@ def main() -> None:
     syn1 = synthetic_pairs(a.synthetic_pairs, 1)
     img = syn1[0][0].gray
     orb = cv2.ORB_create(nfeatures=1500)
-    t0 = time.perf_counter()
-    for _ in range(10):
+    t0 = time.process_time()
+    for _ in range(20):
         orb.detectAndCompute(img, None)
-    ref_ms = 1e3 * (time.perf_counter() - t0) / 10
+    ref_ms = 1e3 * (time.process_time() - t0) / 20
     print(f"reference: ORB detectAndCompute on one 288x360 frame = {ref_ms:.2f} ms")
     print_table("synthetic, consecutive frames (~0.7 m)", len(syn1),
                 evaluate(syn1, magnitude_only=False), ref_ms)  # fmt: skip
