@@ -271,3 +271,33 @@ def test_reading_past_the_last_frame_is_an_error(small):
         small[48]
     with pytest.raises(InputError, match="no frame 99"):
         small.true_label(99)
+
+
+# --- camera effects -----------------------------------------------------------------------
+
+
+def test_camera_effects_vignetting_noise_and_exposure(small):
+    world, cam = small.world, small.records[0].camera
+    pose = (tuple(small.truth.positions[10]), float(small.truth.heading[10]), 60.0)
+    plain = CameraEffects(noise_std=0.0, blur_sigma=(0.0, 0.0), vignetting=0.0, detail=False)
+    base = FrameRenderer(world.raster("flight"), cam, plain)
+    clean = base.render(*pose, rng=np.random.default_rng(0)).astype(float)
+    vig = FrameRenderer(
+        world.raster("flight"),
+        cam,
+        CameraEffects(noise_std=0.0, blur_sigma=(0.0, 0.0), vignetting=0.25, detail=False),
+    )
+    ratio = (vig.render(*pose, rng=np.random.default_rng(0)) + 0.5) / (clean + 0.5)
+    assert np.median(ratio[:8, :8]) == pytest.approx(0.75, abs=0.03)  # corners darkened ...
+    assert np.median(ratio[140:148, 176:184]) == pytest.approx(1.0, abs=0.02)  # ... not the centre
+    brighter = base.render(*pose, exposure=1.2, rng=np.random.default_rng(0)).astype(float)
+    assert np.median(brighter[clean > 20] / clean[clean > 20]) == pytest.approx(1.2, abs=0.02)
+    noisy = FrameRenderer(
+        world.raster("flight"),
+        cam,
+        CameraEffects(noise_std=4.0, blur_sigma=(0.0, 0.0), vignetting=0.0, detail=False),
+    )
+    a, b = (noisy.render(*pose, rng=np.random.default_rng(s)).astype(float) for s in (1, 2))
+    assert np.std(a - b) == pytest.approx(4.0 * math.sqrt(2), rel=0.15)
+    # Exposure and yaw wander along the flight: frames are not all equally bright.
+    assert np.ptp(small.truth.exposure) > 0.02
