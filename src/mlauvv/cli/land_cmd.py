@@ -67,7 +67,7 @@ def land_command(
         "frame",
         "valid",
         "range m",
-        "truth m",
+        "truth m",  # range, or height (h) where only the altitude is known
         "err m",
         "h err m",
         "displ m",
@@ -86,7 +86,11 @@ def land_command(
             str(d["frame"]),
             "yes" if d["valid"] else "no",
             _fmt(d["range_m"]),
-            _fmt(d["truth_range_m"]),
+            _fmt(d["truth_range_m"])
+            if d["truth_range_m"] is not None
+            else _fmt(d["truth_height_m"], ".3f") + " (h)"
+            if d["truth_height_m"] is not None
+            else "-",
             _fmt(d["range_error_m"], "+.3f"),
             _fmt(d["height_error_m"], "+.3f"),
             _fmt(d["displacement_error_m"]),

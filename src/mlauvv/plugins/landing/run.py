@@ -191,8 +191,10 @@ def land(
 
 
 def _first_box(sequence, frame, mode, config, reg, rig, log):
-    """The box to track. Safe areas are detected (and logged) in every mode; ``target`` then
+    """The box to track. Safe areas are detected (and logged) except in ``centre`` mode; ``target`` then
     takes the pad's centre square, as the paper assumes a detected area handed to the tracker."""
+    if mode == "centre":
+        return _central_box(frame.camera)
     det = reg.create(config.safe_area, **config.safe_params)
     found = det.detect(frame.left, frame.right, rig=rig, attitude=frame.attitude)
     if mode == "target":
