@@ -237,3 +237,33 @@ def test_the_innovation_gate_rejects_a_confident_fix_far_from_the_prediction_and
     assert innovation_gate(far, np.zeros(2), cov, None) is far
     with pytest.raises(ConfigError, match="gate_chi2"):
         NavigatorConfig(gate_chi2=0.0)
+
+
+def test_a_lost_filter_relocalises_by_a_whole_reference_search_and_replay_agrees():
+    flight = track_flight(8)
+    start = np.asarray(flight.records[0].position) + np.array([60.0, -45.0])
+    cfg = NavigatorConfig(relocalize_after=2)
+    regs = registries()
+    nav = Navigator(
+        chooser=FixedChooser(PIPELINE),
+        vo=regs.vo.create(VO),
+        fuser=regs.fusers.create("nextpf", n_particles=400),
+        config=cfg,
+    )
+    steps = list(nav.run(flight, start=start, rng=np.random.default_rng(3)))
+    assert steps[0].fix.reason.startswith("gated: innovation")  # 75 m from the prior
+    reloc = [s for s in steps if s.fusion_status == "relocalised"]
+    assert reloc and reloc[0].fix.reason.startswith("relocalisation")
+    assert np.linalg.norm(steps[-1].estimate - steps[-1].truth) < 3.0
+    from mlauvv.framework.flyrun import refuse_measurements
+
+    again = refuse_measurements(
+        start,
+        [s.vo for s in steps],
+        [s.fix for s in steps],
+        fuser="nextpf",
+        params={"n_particles": 400},
+        seed=3,
+        init_sigma_m=cfg.init_sigma_m,
+    )
+    np.testing.assert_array_equal(again, np.array([s.estimate for s in steps]))

@@ -23,6 +23,7 @@ from mlauvv.framework.navigator import (
     Navigator,
     NavigatorConfig,
     Step,
+    fuse_fix,
     innovation_gate,
     ungate,
 )
@@ -132,15 +133,15 @@ def refuse_measurements(
     if len(vo) != len(fixes):
         raise DataError(f"re-fusion: {len(vo)} VO measurements for {len(fixes)} fixes")
     f = registries().fusers.create(fuser, **params)
-    f.initialize(
-        np.asarray(start, float), np.eye(2) * init_sigma_m**2, rng=np.random.default_rng(seed)
-    )
+    rng = np.random.default_rng(seed)
+    f.initialize(np.asarray(start, float), np.eye(2) * init_sigma_m**2, rng=rng)
     out = np.empty((len(fixes), 2))
     for i, (d, fix) in enumerate(zip(vo, fixes, strict=True)):
         if d is not None:
             f.predict(d)
         pred = f.estimate()
-        f.update(innovation_gate(ungate(fix), pred.mean, pred.covariance, gate_chi2))
+        gated = innovation_gate(ungate(fix), pred.mean, pred.covariance, gate_chi2)
+        fuse_fix(f, gated, rng, init_sigma_m)
         out[i] = f.estimate().mean
     return out
 

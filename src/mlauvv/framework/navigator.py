@@ -104,6 +104,7 @@ class SelectorChooser:
 
 
 GATE_PREFIX = "gated: innovation"
+RELOCALIZE_PREFIX = "relocalisation"
 CHI2_2DOF_999 = 13.8155
 """The 99.9 % point of the chi-square distribution with 2 degrees of freedom."""
 
@@ -121,6 +122,8 @@ def innovation_gate(
     """
     if chi2 is None or not fix.valid or fix.covariance is None:
         return fix
+    if fix.reason.startswith(RELOCALIZE_PREFIX):
+        return fix
     r = fix.position - np.asarray(mean, float)
     try:
         d2 = float(r @ np.linalg.solve(np.asarray(covariance, float) + fix.covariance, r))
@@ -133,6 +136,18 @@ def innovation_gate(
         reason=f"{GATE_PREFIX} d2 {d2:.1f} > {chi2:g}",
         extras={**fix.extras, "gate_d2": d2},
     )
+
+
+def fuse_fix(fuser: Any, fix: Measurement, rng: np.random.Generator, init_sigma_m: float) -> str:
+    """``fuser.update(fix)``, except that a relocalisation fix re-seeds the fuser around itself
+    (the filter was lost; its belief is worth nothing). Replay calls this too."""
+    if fix.valid and fix.reason.startswith(RELOCALIZE_PREFIX):
+        cov = np.eye(2) * init_sigma_m**2
+        if fix.covariance is not None:
+            cov = cov + fix.covariance
+        fuser.initialize(fix.position, cov, rng=rng)
+        return "relocalised"
+    return fuser.update(fix)
 
 
 def ungate(fix: Measurement) -> Measurement:
@@ -187,12 +202,16 @@ class NavigatorConfig:
     """Standard deviation of the initial position prior around the last known fix (paper: N(0, 5))."""
     keep_images: bool = False
     coast_frames: int = 5
-    """When VO fails, predict with the last valid displacement for at most this many frames
-    (a constant-velocity model); its covariance grows with every coasted frame."""
+    """When VO fails, predict for at most this many frames with the last valid displacement,
+    turned with the heading prior and scaled by the frame interval (constant velocity in the
+    body frame); its covariance grows with every coasted frame."""
     coast_sigma_m: float = 1.0
     """Standard deviation (m per axis) added per coasted frame, compounding."""
     gate_chi2: float | None = CHI2_2DOF_999
     """Innovation gate on the fixes (see :func:`innovation_gate`); None turns it off."""
+    relocalize_after: int | None = 10
+    """After this many frames in a row without an accepted fix the filter is taken as lost: the
+    next frame is matched over the whole reference and its fix bypasses the gate (None: never)."""
 
     def __post_init__(self) -> None:
         if self.window_m is not None and not (np.isfinite(self.window_m) and self.window_m > 0):
@@ -263,8 +282,9 @@ class Navigator:
         if ref is None:
             raise DataError("navigator: the flight has no reference map to match against")
         prev: Frame | None = None
-        last_vo: Measurement | None = None
+        last_vo: tuple[Measurement, float | None, float] | None = None
         coasted = 0
+        misses = 0
         n = 0
         for frame in flight:
             faults: list[Fault] = []
@@ -286,10 +306,13 @@ class Navigator:
                         kind="displacement",
                     )
                 if vo_meas.valid:
-                    last_vo, coasted = vo_meas, 0
+                    last_vo, coasted = (vo_meas, frame.heading, frame.timestamp - prev.timestamp), 0
                 elif last_vo is not None and coasted < self.config.coast_frames:
                     coasted += 1
-                    vo_raw, vo_meas = vo_meas, self._coast(last_vo, coasted, vo_meas.reason)
+                    vo_raw = vo_meas
+                    vo_meas = self._coast(
+                        last_vo, frame, frame.timestamp - prev.timestamp, coasted, vo_raw.reason
+                    )
                 self._timed(stage, "predict", self.fuser.predict, vo_meas)
             predicted = self.fuser.estimate()
             prediction = np.asarray(predicted.mean, dtype=float)
@@ -304,9 +327,15 @@ class Navigator:
                     "selector",
                     faults[-1].error + f"; fell back to {choice.pipeline}",
                 )
-            fix = self._fix(frame, ref, prediction, choice.pipeline, faults, stage)
+            lost = self.config.relocalize_after is not None and (
+                misses >= self.config.relocalize_after
+            )
+            fix = self._fix(frame, ref, prediction, choice.pipeline, faults, stage, lost, misses)
             fix = innovation_gate(fix, prediction, predicted.covariance, self.config.gate_chi2)
-            status = self._timed(stage, "update", self.fuser.update, fix)
+            misses = 0 if fix.valid else misses + 1
+            status = self._timed(
+                stage, "update", fuse_fix, self.fuser, fix, rng, self.config.init_sigma_m
+            )
             est = self.fuser.estimate()
             step = Step(
                 frame=frame.index,
@@ -334,17 +363,36 @@ class Navigator:
         if n == 0:
             raise DataError("navigator: the flight has no frames")
 
-    def _coast(self, last: Measurement, k: int, why: str) -> Measurement:
-        """The last valid displacement again, less certain with every coasted frame ``k``."""
-        base = last.covariance if last.covariance is not None else np.zeros((2, 2))
-        grow = (k * self.config.coast_sigma_m) ** 2
+    def _coast(
+        self,
+        last: tuple[Measurement, float | None, float],
+        frame: Frame,
+        dt: float,
+        k: int,
+        why: str,
+    ) -> Measurement:
+        """The last valid displacement, turned by the heading change since it and scaled by
+        the frame interval, less certain with every coasted frame ``k``."""
+        meas, heading, last_dt = last
+        d = meas.position.copy()
+        turn = 0.0
+        if heading is not None and frame.heading is not None:
+            turn = float(np.deg2rad(frame.heading - heading))
+            # Headings turn clockwise from north: rotate (east, north) by -turn in math sense.
+            c, s = np.cos(turn), np.sin(turn)
+            d = np.array([c * d[0] + s * d[1], -s * d[0] + c * d[1]])
+        if np.isfinite(dt) and np.isfinite(last_dt) and dt > 0 and last_dt > 0:
+            d = d * (dt / last_dt)
+        base = meas.covariance if meas.covariance is not None else np.zeros((2, 2))
+        grow = (k * self.config.coast_sigma_m) ** 2 + (0.1 * np.linalg.norm(d)) ** 2
         return Measurement(
-            position=last.position,
+            position=d,
             covariance=base * (1 + k) + np.eye(2) * grow,
             confidence=float("nan"),
             valid=True,
-            reason=f"coasting {k}: last valid displacement reused ({why})",
-            source=f"{last.source}:coast",
+            reason=f"coasting {k}: last valid displacement turned {np.rad2deg(turn):+.1f} deg "
+            f"({why})",
+            source=f"{meas.source}:coast",
             runtime_ms=0.0,
             kind="displacement",
         )
@@ -366,8 +414,10 @@ class Navigator:
             raise DataError(f"navigator: start position {s.tolist()} is not finite")
         return s
 
-    def _fix(self, frame, ref, prediction, name, faults, stage) -> Measurement:
+    def _fix(self, frame, ref, prediction, name, faults, stage, lost, misses) -> Measurement:
         def locate():
+            if lost:  # the filter is lost: search the whole reference
+                return self.pipeline(name).locate(frame, ref, prior=None)
             return self.pipeline(name).locate(
                 frame, ref, prior=prediction, window_m=self.config.window_m
             )
@@ -383,6 +433,11 @@ class Navigator:
             return fix.with_(
                 valid=False,
                 reason=f"gated: confidence {fix.confidence:.3g} < {self.config.min_confidence:.3g}",
+            )
+        if lost and fix.valid:
+            return fix.with_(
+                reason=f"{RELOCALIZE_PREFIX}: whole-reference search after {misses} frames "
+                "without an accepted fix"
             )
         return fix
 
