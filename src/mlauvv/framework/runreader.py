@@ -151,20 +151,23 @@ def refuse_run(
     )
 
 
-def _records(path: Path):
-    """``(records, complete, error)``: every record read before the end or the first fault."""
-    out, error, complete = [], "", False
+def _scan(path: Path, handle) -> tuple[bool, str]:
+    """Call ``handle(record)`` on every record before the end or the first fault.
+
+    Returns ``(complete, error)``. Records are not kept: a long run's images stream past.
+    """
+    error, complete = "", False
     with open(path, "rb") as fh:
         try:
             for rec in StreamReader(fh, validate_crcs=True).records:
-                out.append(rec)
+                handle(rec)
                 if isinstance(rec, Footer):
                     complete = True
         # A killed run ends anywhere: inside a record, a chunk (CRC/zstd fails) or the footer.
         # Whatever the reader raised, everything before it is good.
         except Exception as exc:
             error = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
-    return out, complete and not error, error
+    return complete and not error, error
 
 
 def read_run(path: str | Path) -> RunData:
@@ -182,23 +185,25 @@ def read_run(path: str | Path) -> RunData:
         raise RecordingError(f"replay: cannot read {p}: {exc}", path=p) from exc
     if head != MCAP_MAGIC:
         raise RecordingError(f"{p}: not an MCAP file (bad magic bytes)", path=p)
-    records, complete, error = _records(p)
-    meta: dict[str, Any] | None = None
-    start_md: dict[str, str] = {}
+    found: dict[str, dict[str, str]] = {}
     topics: dict[int, str] = {}
     by_topic: dict[str, list[dict]] = {t.topic: [] for t in T.JSON_TOPICS}
-    for rec in records:
+
+    def handle(rec: Any) -> None:
         if isinstance(rec, Metadata):
             if rec.name == T.METADATA_NAME and rec.metadata.get("format") == T.RUN_FORMAT:
-                meta = dict(rec.metadata)
+                found["run"] = dict(rec.metadata)
             elif rec.name == START_METADATA:
-                start_md = dict(rec.metadata)
+                found["start"] = dict(rec.metadata)
         elif isinstance(rec, Channel):
             topics[rec.id] = rec.topic
         elif isinstance(rec, Message):
             topic = topics.get(rec.channel_id)
             if topic in by_topic:
                 by_topic[topic].append(json.loads(rec.data))
+
+    complete, error = _scan(p, handle)
+    meta, start_md = found.get("run"), found.get("start", {})
     if meta is None and error:
         raise RecordingError(
             f"{p}: truncated or corrupt before its '{T.METADATA_NAME}' run metadata ({error}); "
