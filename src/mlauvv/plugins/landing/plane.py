@@ -40,12 +40,29 @@ def ransac_plane(
     ``uv`` float (n, 2), ``d`` float (n,). Returns None when fewer than 3 points or every sample
     is degenerate (collinear).
     """
+    inliers = ransac_inliers(uv, d, rng, iterations=iterations, threshold_px=threshold_px)
+    if inliers is None:
+        return None
+    return refine_plane(uv, d, inliers, threshold_px=threshold_px)
+
+
+def ransac_inliers(
+    uv: np.ndarray,
+    d: np.ndarray,
+    rng: np.random.Generator,
+    *,
+    iterations: int = 64,
+    threshold_px: float = 0.5,
+) -> np.ndarray | None:
+    """Inlier mask (n,) of the best of ``iterations`` 3-point hypotheses (the RANSAC stage)."""
     n = len(d)
     if n < 3:
         return None
     a_all = np.column_stack([uv[:, 0], uv[:, 1], np.ones(n)])
-    # Three distinct indices per hypothesis: the first three of a random permutation per row.
-    idx = np.argsort(rng.random((iterations, n)), axis=1)[:, :3]
+    # Three distinct indices per hypothesis: draw with replacement, drop rows with a repeat.
+    idx = rng.integers(0, n, size=(2 * iterations + 8, 3))
+    idx = idx[(idx[:, 0] != idx[:, 1]) & (idx[:, 0] != idx[:, 2]) & (idx[:, 1] != idx[:, 2])]
+    idx = idx[:iterations]
     a = a_all[idx]  # (it, 3, 3)
     b = d[idx]
     det = np.linalg.det(a)
@@ -56,8 +73,7 @@ def ransac_plane(
     resid = np.abs(a_all @ coef.T - d[:, None])  # (n, k)
     counts = (resid < threshold_px).sum(axis=0)
     best = int(np.argmax(counts))
-    inliers = resid[:, best] < threshold_px
-    return refine_plane(uv, d, inliers, threshold_px=threshold_px)
+    return resid[:, best] < threshold_px
 
 
 def refine_plane(

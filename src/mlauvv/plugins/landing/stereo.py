@@ -32,7 +32,7 @@ from mlauvv.plugins.landing.geometry import (
     horizontal_displacement,
     pixel_rays,
 )
-from mlauvv.plugins.landing.plane import PlaneFit, plane_slope_deg, ransac_plane
+from mlauvv.plugins.landing.plane import PlaneFit, plane_slope_deg, ransac_inliers, refine_plane
 
 Box = tuple[int, int, int, int]
 """A box ``(x, y, w, h)`` in pixels: left column, top row, width, height."""
@@ -431,9 +431,11 @@ def distance_from_matches(
         )
         return StereoEstimate(False, why, matches=m, timings_ms=timings, source=source)
     t2 = time.perf_counter()
-    fit = ransac_plane(m.uv, m.disparity, rng, iterations=iterations, threshold_px=threshold_px)
+    inl = ransac_inliers(m.uv, m.disparity, rng, iterations=iterations, threshold_px=threshold_px)
     t3 = time.perf_counter()
     timings["ransac"] = (t3 - t2) * 1e3
+    # Refinement: least-squares plane on the inliers, Ed, range and the trigonometry.
+    fit = None if inl is None else refine_plane(m.uv, m.disparity, inl, threshold_px=threshold_px)
     if fit is None or int(fit.inliers.sum()) < min_inliers:
         n_in = 0 if fit is None else int(fit.inliers.sum())
         return StereoEstimate(
