@@ -12,9 +12,11 @@ particles; every objective call counts against ``budget``. One step of a particl
 3. Otherwise **scattering** with probability ``p = 1 - f_best / f(x)``: a particle far worse
    than the best jumps to a fresh uniform point (evaluated); one at the best never does. With
    probability ``1 - p`` it explores around ``x``. PCA's own rule uses the failed candidate,
-   ``p = 1 - f_best / f(x')`` (``scatter_on="candidate"``); on objectives where most of the
-   cube is far worse than the best, that rule scatters almost every step and the search is
-   random search with overhead (measured: ``docs/hardware.md``), hence the default.
+   ``p = 1 - f_best / f(x')`` (``scatter_on="candidate"``): where most of the cube is far
+   worse than the best, it scatters almost every step, even a particle sitting on the best,
+   so little budget goes to refining the best (on a smooth 4-D bowl at 100 evaluations it
+   beat random search on 31 of 50 seeds, the default rule on 50 of 50; on the edge-MLP
+   functional the two rules do alike, see ``docs/hardware.md``).
    ``cooling=True`` multiplies ``p`` by the unspent share of the budget.
 
 **Exploration** is ``n_explore`` small perturbations, each uniform in the box of half-width
