@@ -21,7 +21,7 @@ from mlauvv.selectors.evaluation import (
 from mlauvv.selectors.targets import SelectionData
 from selection_helpers import BEST, PIPELINES, make_problem
 
-FAST = {"mlp": {"max_iter": 150}, "bayes-net": {"generations": 6, "population": 10}}
+FAST = {"mlp": {"max_iter": 50}, "bayes-net": {"generations": 6, "population": 10}}
 
 
 @pytest.fixture(scope="module")

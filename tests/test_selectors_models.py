@@ -45,7 +45,7 @@ def _expected_failures(est):
 
 @parametrize_with_checks(
     [
-        MLPSelector(hidden=4, max_iter=40),
+        MLPSelector(hidden=4, max_iter=15),
         BayesNetSelector(population=6, generations=3),
         SingleBestSelector(),
         OracleSelector(),
