@@ -53,6 +53,8 @@ def test_fast_look_up_is_the_table_at_every_window_code(binary, table):
     # apply_lut packs 8 pixels per uint64 word; it must equal the plain definition for any
     # table (not only trained ones) and any shape, 1-pixel rows and columns included
     assert np.array_equal(apply_lut(binary, table), np.take(table, window_codes(binary)))
+    view = binary.T[::-1]  # a non-contiguous view reads the same as its copy
+    assert np.array_equal(apply_lut(view, table), apply_lut(view.copy(), table))
 
 
 @settings(max_examples=20, deadline=None)
