@@ -298,3 +298,7 @@ def test_import_of_a_folder_without_frames_or_with_bad_options(tmp_path, capsys)
     assert "--sensor-mm must be WIDTHxHEIGHT or WIDTH in mm, got 'wide'" in line
     with pytest.raises(InputError, match="--crs must look like EPSG:32617, got 'utm17'"):
         import_flight(empty, crs="utm17")
+    (empty / "gps.csv").write_text("file,time,easting,northing,rel_alt\na.png,0,1,2,50\n")
+    blocked = empty / "a.png" / "flight.toml"  # a folder that cannot be made: like read-only data
+    line = cli_error(capsys, "flight", "import", str(empty), "--out", str(blocked))
+    assert f"cannot write {blocked}: " in line and "--out" in line

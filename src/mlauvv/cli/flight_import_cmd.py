@@ -28,7 +28,9 @@ def parse_sensor(text: str | None) -> tuple[float, float | None] | None:
 
 @flight_app.command("import")
 def import_command(
-    folder: Path = typer.Argument(..., help="Folder holding the frames (and GPS CSV, reference)."),
+    folder: Path = typer.Argument(
+        ..., metavar="DIR", help="Folder holding the frames (and GPS CSV, reference)."
+    ),
     out: Path = typer.Option(
         None,
         "--out",

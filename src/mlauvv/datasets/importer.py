@@ -207,9 +207,15 @@ def import_flight(
             zip(frame_paths, rows, times, positions, alt, headings, strict=True)
         )
     ]
-    manifest.parent.mkdir(parents=True, exist_ok=True)
-    write_poses_csv(poses_out, table)
-    manifest.write_text(tomlw.dumps(doc), encoding="utf-8")
+    try:
+        manifest.parent.mkdir(parents=True, exist_ok=True)
+        write_poses_csv(poses_out, table)
+        manifest.write_text(tomlw.dumps(doc), encoding="utf-8")
+    except OSError as exc:  # e.g. a read-only data folder
+        raise DataError(
+            f"cannot write {manifest}: {exc.strerror or exc}; write it elsewhere with --out",
+            path=manifest,
+        ) from exc
     try:
         from mlauvv.datasets.folder import load_flight
 
