@@ -343,6 +343,20 @@ def test_seneca_exif_gps_matches_the_utm_of_its_csv(data_dir, tmp_path):
     assert res.flight.records[0].camera.fx == pytest.approx(4.3 / 6.17 * 900)
 
 
+def test_brighton_exif_and_dji_xmp_give_position_height_and_yaw(data_dir, tmp_path):
+    brighton = data_dir / "brighton"
+    names = [f"DJI_00{i}.JPG" for i in (18, 19, 20)]
+    link_copy(brighton / "frames_2000", tmp_path / "exif", names)
+    res = import_flight(tmp_path / "exif", calibrate_pairs=0)
+    assert res.notes["heading_source"].startswith("xmp:GimbalYawDegree of the data")
+    rows = {r.file: r for r in read_gps_csv(brighton / "frames_gps.csv")[0]}
+    for rec in res.flight.records:
+        row = rows[rec.name + ".JPG"]
+        assert rec.position == pytest.approx((row.easting, row.northing), abs=0.005)
+        assert rec.altitude == row.rel_alt and rec.heading == row.yaw
+    assert res.flight.records[0].camera.fx == pytest.approx(3.61 / 6.17 * 2000)
+
+
 def test_default_import_writes_beside_the_data(data_dir, tmp_path):
     seneca = data_dir / "seneca"
     frames = [f"frames_900/IMG_{i:04d}.jpg" for i in range(470, 476)]
