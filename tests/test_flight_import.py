@@ -7,6 +7,7 @@ temporary directory, and the default in-place import runs on a temporary folder 
 from __future__ import annotations
 
 import csv
+import re
 import tomllib
 import warnings
 from pathlib import Path
@@ -215,8 +216,10 @@ def test_image_motion_calibrates_height_and_corrects_the_track_heading(tmp_path,
     res0 = import_flight(d0, focal_mm=6.0, sensor_mm=(12.0, None), calibrate_pairs=5)
     h0 = np.array([r.heading for r in res0.flight.records])
     assert np.all(np.abs((h0 + 180) % 360 - 180) < 1.5)
-    assert "corrected by image motion (offset -90.0 deg" in res0.notes["heading_source"] or (
-        "quarter turns" in res0.notes["heading_source"]
+    assert re.search(
+        r"corrected by image motion \(offset [+-]0\.\d deg from 5 frame pairs, 6 frame\(s\) "
+        r"turned by quarter turns\)",
+        res0.notes["heading_source"],
     )
 
 
