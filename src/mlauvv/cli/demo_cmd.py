@@ -40,12 +40,12 @@ def demo_steps(
         ),
         (
             "Training the MLP selector on the first flight",
-            ["train", str(t0), "--selector", "mlp", "--flight", f"synthetic:{train_seed}:{preset}",
+            ["train", "--table", str(t0), "--selector", "mlp", "--flight", f"synthetic:{train_seed}:{preset}",
              "--out", str(model)],
         ),
         (
             "Selectors judged on the second flight (Tables 2 and 3, closed gap)",
-            ["select-eval", str(t0), "--flight", f"synthetic:{train_seed}:{preset}", "--val-table",
+            ["select-eval", "--table", str(t0), "--flight", f"synthetic:{train_seed}:{preset}", "--val-table",
              str(t1), "--val-flight", f"synthetic:{fly_seed}:{preset}"],
         ),
         (
