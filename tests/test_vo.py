@@ -261,3 +261,19 @@ def test_sift_contrast_threshold_finds_keypoints_on_low_contrast_ground(ground):
     np.testing.assert_allclose(tuned.position, [3.0, 2.0], atol=0.3)
     with pytest.raises(ConfigError, match="contrast_threshold"):
         registries().vo.create("sift", contrast_threshold=0).estimate(prev, cur)
+
+
+@pytest.mark.parametrize("name", ["orb", "sift"])
+def test_reusing_the_previous_detection_changes_nothing(ground, name):
+    a = render(ground, 0, 0, 30.0)
+    b = render(ground, 4.0, 1.0, 31.0, index=1)
+    c = render(ground, 8.0, 2.0, 32.0, index=2)
+    vo = registries().vo.create(name)
+    vo.estimate(a, b)
+    chained = vo.estimate(b, c)  # b's keypoints come from the first call
+    fresh = registries().vo.create(name).estimate(b, c)
+    np.testing.assert_array_equal(chained.position, fresh.position)
+    unchained = vo.estimate(a, c)  # a is not the last cur: detected again
+    np.testing.assert_array_equal(
+        unchained.position, registries().vo.create(name).estimate(a, c).position
+    )

@@ -313,8 +313,21 @@ class _DescriptorVO(FeatureVO):
         if not 0 < self.ratio < 1:
             raise ConfigError(f"vo {self.name!r}: ratio must be in (0, 1), got {self.ratio}")
         det = self._detector()
-        k0, d0 = det.detectAndCompute(g0, None)
+        key = (type(self).__name__, self.n_features, getattr(self, "contrast_threshold", None))
+        last = getattr(self, "last_detection_", None)
+        # Flying, this pair's prev is the last pair's cur: reuse its keypoints (about half of
+        # ORB's cost). A pixel-by-pixel comparison makes the reuse safe for any caller.
+        if (
+            last is not None
+            and last[0] == key
+            and last[1].shape == g0.shape
+            and np.array_equal(last[1], g0)
+        ):
+            k0, d0 = last[2], last[3]
+        else:
+            k0, d0 = det.detectAndCompute(g0, None)
         k1, d1 = det.detectAndCompute(g1, None)
+        self.last_detection_ = (key, g1.copy(), k1, d1)
         pairs = _ratio_matches(d0, d1, self.norm, self.ratio)
         p0 = np.array([k0[i].pt for i, _ in pairs], np.float32).reshape(-1, 2)
         p1 = np.array([k1[j].pt for _, j in pairs], np.float32).reshape(-1, 2)
