@@ -88,6 +88,30 @@ def test_frames_and_gps_csv_are_detected_and_the_manifest_says_where_everything_
     assert all(r.heading == pytest.approx(90.0) for r in flight.records)  # flying east
 
 
+def test_frames_in_the_folder_itself_and_a_geotiff_reference(tmp_path, rng):
+    import tifffile
+
+    d = tmp_path / "flat"
+    d.mkdir()
+    ortho = rng.integers(0, 256, (200, 300, 3), dtype=np.uint8)
+    scale = (33550, "d", 3, (0.5, 0.5, 0.0), False)  # ModelPixelScale: 0.5 m/px
+    tie = (33922, "d", 6, (0, 0, 0, E0, N0 + 100.0, 0), False)  # ModelTiepoint: top-left corner
+    tifffile.imwrite(d / "ortho.tif", ortho, photometric="rgb", extratags=[scale, tie])
+    for i in range(3):
+        cv2.imwrite(str(d / f"f{i}.png"), np.full((20, 30), 50 * i, np.uint8))
+    (d / "log.csv").write_text(
+        "file,time,easting,northing,agl\n"
+        + "".join(f"f{i}.png,{i},{E0 + 10 + 5 * i},{N0 + 50},60\n" for i in range(3))
+    )
+    res = import_flight(d, crs="EPSG:32617", calibrate_pairs=0)  # the TIFF has no CRS key
+    doc = read_toml(res.manifest)
+    assert doc["frames"]["glob"] == "*.png"
+    assert doc["reference"] == {"image": "ortho.tif", "crs": "EPSG:32617"}
+    ref = res.flight.reference
+    assert ref.crs == "EPSG:32617" and ref.extent() == (E0, N0, E0 + 150.0, N0 + 100.0)
+    assert ref.contains(*res.flight.positions().T).all()
+
+
 def test_options_override_detection(tmp_path, rng):
     d = synthetic_folder(tmp_path, rng)
     res = import_flight(
