@@ -256,6 +256,22 @@ def test_pair_motion_measures_gsd_and_heading_of_a_known_shift(tmp_path, rng):
     for p in pairs:
         assert p.gsd == pytest.approx(GSD, rel=0.01)
         assert p.heading == pytest.approx(270.0, abs=1.0) and p.track == pytest.approx(90.0)
+        assert p.turn == pytest.approx(0.0, abs=0.5)
+
+
+def test_pair_motion_measures_the_turn_between_frames(tmp_path, rng):
+    g = ground(rng)
+    centre = (200.0, 200.0)
+    paths = []
+    for k, heading in enumerate((10.0, 40.0)):
+        # A camera heading psi sees the ground rotated by -psi: its image top looks at psi.
+        m = cv2.getRotationMatrix2D(centre, heading, 1.0)
+        view = cv2.warpAffine(g, m, g.shape[::-1])[140:260, 130 + 20 * k : 230 + 20 * k]
+        paths.append(tmp_path / f"v{k}.png")
+        cv2.imwrite(str(paths[-1]), view)
+    pos = np.array([[E0, N0], [E0 + 2.0, N0]])
+    (pair,) = measure_pair_motion(paths, pos, min_baseline_m=0.1)
+    assert pair.turn == pytest.approx(30.0, abs=0.5)  # turned clockwise by 30 deg
 
 
 def test_track_headings_follow_the_direction_of_travel_and_skip_hovering():

@@ -77,6 +77,8 @@ class PairMotion:
     track: float
     """Direction of the GPS displacement (deg)."""
     inliers: int
+    turn: float = 0.0
+    """Heading change from frame ``i`` to ``j`` (deg, clockwise), from the image rotation."""
 
 
 def measure_pair_motion(
@@ -169,6 +171,8 @@ def measure_pair_motion(
                 heading=heading % 360.0,
                 track=math.degrees(math.atan2(de, dn)) % 360.0,
                 inliers=int(inl.sum()),
+                # Content turning anticlockwise in the image = the camera turning clockwise.
+                turn=-math.degrees(math.atan2(m[1, 0], m[0, 0])),
             )
         )
     return out
