@@ -53,12 +53,12 @@ def apply_lut(binary: np.ndarray, lut: np.ndarray) -> np.ndarray:
 
     Equals ``np.take(lut, window_codes(binary))`` (the tests hold it to that), computed
     faster: every byte of the replicate-padded image holds one 0/1 pixel, so shifts and ors on
-    uint64 views treat 8 pixels per operation without carries between bytes. The row-major
-    padded buffer is read at offsets 1, 2 (right neighbours) and ``W + 2``, ``2 (W + 2)`` (rows
-    below); the two junk columns per row are dropped at the end. The 9-bit code is split into
-    its top-left bit and an 8-bit rest so that ``cv2.LUT`` (256 entries) does the look-up on a
-    table holding both halves of the 512 entries (bit 0: top-left 0, bit 1: top-left 1); the
-    top-left bit then selects per byte.
+    uint64 words treat 8 pixels per operation without carries between bytes. Padded rows are
+    ``S`` bytes, ``S`` the multiple of 8 from ``W + 2`` up, so the rows below are whole words
+    away (aligned); only the right neighbours are read at byte offsets 1 and 2. Junk columns
+    are dropped at the end. The 9-bit code is split into its top-left bit and an 8-bit rest so
+    that ``cv2.LUT`` (256 entries) does the look-up on a table holding both halves of the 512
+    entries (bit 0: top-left 0, bit 1: top-left 1); the top-left bit then picks one per byte.
     """
     b = check_binary(binary)
     table = lut
@@ -68,26 +68,34 @@ def apply_lut(binary: np.ndarray, lut: np.ndarray) -> np.ndarray:
     ):  # the full check only when the cheap one fails
         table = check_lut(lut)
     h, w = b.shape
-    s = w + 2
-    m64 = -(-h * s // 8)  # words covering the H * S output positions
-    n64 = m64 + -(-2 * s // 8) + 1  # plus the two rows below
-    buf = np.zeros(8 * n64 + 8, np.uint8)
+    s = (w + 2 + 7) // 8 * 8
+    q = s // 8  # words per padded row
+    m64, n64 = h * q, (h + 2) * q
+    buf = np.empty(8 * n64 + 8, np.uint8)
     padded = buf[: (h + 2) * s].reshape(h + 2, s)
-    cv2.copyMakeBorder(b, 1, 1, 1, 1, cv2.BORDER_REPLICATE, dst=padded)
-    row3 = _words(buf, n64, 0) << np.uint64(2)  # left, centre, right -> bits 2, 1, 0
-    row3 |= _words(buf, n64, 1) << np.uint64(1)
+    cv2.copyMakeBorder(b, 1, 1, 1, s - w - 1, cv2.BORDER_REPLICATE, dst=padded)
+    buf[(h + 2) * s :] = 0
+    row3 = np.left_shift(_words(buf, n64, 0), np.uint64(2))  # left, centre, right: bits 2, 1, 0
+    tmp = np.left_shift(_words(buf, n64, 1), np.uint64(1))
+    row3 |= tmp
     row3 |= _words(buf, n64, 2)
-    top, mid, bot = (_words(row3, m64, k * s) for k in range(3))
-    rest = (top & _LOW2) << np.uint64(6)
-    rest |= mid << np.uint64(3)
+    top, mid, bot = row3[:m64], row3[q : q + m64], row3[2 * q : 2 * q + m64]
+    rest = np.bitwise_and(top, _LOW2)
+    rest <<= np.uint64(6)
+    scratch = tmp[:m64]
+    np.left_shift(mid, np.uint64(3), out=scratch)
+    rest |= scratch
     rest |= bot
-    top_left = (top >> np.uint64(2)) & _ONES
+    pick = np.right_shift(top, np.uint64(2))
+    pick &= _ONES
+    pick += _ONES  # per byte 1 + top-left bit: the bit of the pair entry to keep (1 or 2)
     pair = table[:256] | (table[256:] << 1)
     v = cv2.LUT(rest.view(np.uint8), pair).reshape(-1).view(np.uint64)
-    # top-left 1 takes bit 1 (shifted down), else bit 0; bits leaking across bytes are masked
-    out = ((v >> np.uint64(1)) & top_left) | (v & ~top_left)
-    out &= _ONES
-    return np.ascontiguousarray(out.view(np.uint8)[: h * s].reshape(h, s)[:, :w])
+    v &= pick
+    np.right_shift(v, np.uint64(1), out=scratch)  # a kept bit 1 moves to bit 0 ...
+    v |= scratch
+    v &= _ONES  # ... and bits shifted in from the next byte are dropped
+    return np.ascontiguousarray(v.view(np.uint8).reshape(h, s)[:, :w])
 
 
 def save_lut(lut: np.ndarray, path: str | Path, *, comment: str = "") -> Path:
