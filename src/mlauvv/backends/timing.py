@@ -2,8 +2,9 @@
 
 Used by ``bench/bench_edges.py`` and ``mlauvv lut bench``. Each pass times every operation once
 over all frames, operations interleaved, so that load from other processes hits them alike;
-the reported time is the best pass's mean per-frame time (timeit's rule: slower passes measure
-the machine's other work, not the operation).
+each pass starts with one untimed call (the operation before may have evicted the caches); the
+reported time is the best pass's mean per-frame time (timeit's rule: slower passes measure the
+machine's other work, not the operation).
 """
 
 from __future__ import annotations
@@ -74,6 +75,7 @@ def time_operations(
     best = dict.fromkeys(ops, np.inf)
     for _ in range(repeats):
         for name, fn in ops.items():
+            fn(frames[-1])  # untimed: the previous operation (the float MLP) evicted the caches
             t0 = time.perf_counter()
             for f in frames:
                 fn(f)
