@@ -213,6 +213,6 @@ def train_edge_mlp(
         "mse": res.mse,
         "accuracy": res.accuracy,
         "min_margin": res.min_margin,
-        "labelling_rule": "edge iff centre = 1 and any 4-neighbour = 0 (zero-padded borders)",
+        "labelling_rule": "edge iff centre = 1 and any 4-neighbour = 0 (image borders: replicate padding)",
     }
     return res
