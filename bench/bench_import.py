@@ -1,6 +1,6 @@
 """``flight import`` of real data: its cost, and how good the priors it derives are.
 
-Run ``python bench/bench_import.py [--pairs N]``. Needs the Seneca data (``$MLAUVV_DATA`` or
+Run ``python bench/bench_import.py [--pairs N] [--chain]``. Needs the Seneca data (``$MLAUVV_DATA`` or
 ``../shared/data``); writes only into a temporary directory.
 
 Seneca's GPS log has no heading and only altitude above sea level, so import derives both
@@ -74,9 +74,24 @@ def register_to_reference(flight, *, radius_px: float = 250.0):
     return out
 
 
+def accuracy_rows(flight, checked) -> list[str]:
+    herr = np.array([(rec.heading - h + 180.0) % 360.0 - 180.0 for rec, h, _ in checked])
+    aerr = np.array([rec.altitude - a for rec, _, a in checked])
+    rows = []
+    for name, e in (("heading error (deg)", herr), ("altitude error (m)", aerr)):
+        rows.append(
+            f"  {name:<26}{np.median(e):>9.1f}{np.median(np.abs(e)):>10.1f}"
+            f"{np.percentile(np.abs(e), 90):>9.1f}"
+        )
+    return rows
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--pairs", type=int, default=48, help="--calibrate-pairs of the import")
+    ap.add_argument(
+        "--chain", action="store_true", help="also import with --chain-headings (slower)"
+    )
     args = ap.parse_args()
     seneca = data_root() / "seneca"
     if not seneca.is_dir():
@@ -88,37 +103,36 @@ def main() -> None:
     for f in frames:
         read_image(f)
     t_decode = time.perf_counter() - t0
+    variants = [(f"--calibrate-pairs {args.pairs}", {"calibrate_pairs": args.pairs})]
+    if args.chain:
+        variants.append(("--chain-headings", {"chain": True}))
+    print(f"{'operation':<40}{'seconds':>9}{'ratio':>8}")
+    print(f"{'decode every Seneca frame once (ref.)':<40}{t_decode:>9.2f}{1.0:>8.2f}")
+    results = []
     with tempfile.TemporaryDirectory() as tmp:
-        t0 = time.perf_counter()
-        res = import_flight(seneca, out=Path(tmp) / "seneca", calibrate_pairs=args.pairs)
-        t_import = time.perf_counter() - t0
-        flight = load_flight(res.manifest)
-        checked = register_to_reference(flight)
-    print(f"Seneca, {len(flight)} frames, import with --calibrate-pairs {args.pairs}")
-    print(f"  heading prior:  {res.notes['heading_source']}")
-    print(f"  altitude prior: {res.notes['altitude_source']}")
-    print()
-    print(f"{'operation':<34}{'seconds':>9}{'ratio':>8}")
-    print(f"{'decode every frame once (ref.)':<34}{t_decode:>9.2f}{1.0:>8.2f}")
-    print(f"{'flight import':<34}{t_import:>9.2f}{t_import / t_decode:>8.2f}")
-    print()
-    if not checked:
-        print("no frame registered to the mosaic: no accuracy figures")
-        return
-    herr = np.array([(rec.heading - h + 180.0) % 360.0 - 180.0 for rec, h, _ in checked])
-    aerr = np.array([rec.altitude - a for rec, _, a in checked])
-    true_alt = np.array([a for _, _, a in checked])
-    print(f"priors vs registration to the mosaic ({len(checked)} of {len(flight)} frames)")
-    print(f"{'':<28}{'median':>9}{'|median|':>10}{'p90 |.|':>9}")
-    print(
-        f"{'heading error (deg)':<28}{np.median(herr):>9.1f}{np.median(np.abs(herr)):>10.1f}"
-        f"{np.percentile(np.abs(herr), 90):>9.1f}"
-    )
-    print(
-        f"{'altitude error (m)':<28}{np.median(aerr):>9.1f}{np.median(np.abs(aerr)):>10.1f}"
-        f"{np.percentile(np.abs(aerr), 90):>9.1f}"
-    )
-    print(f"{'registered height (m)':<28}{np.median(true_alt):>9.1f}")
+        for k, (label, opts) in enumerate(variants):
+            t0 = time.perf_counter()
+            res = import_flight(seneca, out=Path(tmp) / f"v{k}", **opts)
+            dt = time.perf_counter() - t0
+            print(f"{'flight import ' + label:<40}{dt:>9.2f}{dt / t_decode:>8.2f}")
+            flight = load_flight(res.manifest)
+            results.append((label, res, flight, register_to_reference(flight)))
+    for label, res, flight, checked in results:
+        print()
+        print(f"import {label}")
+        print(f"  heading prior:  {res.notes['heading_source']}")
+        print(f"  altitude prior: {res.notes['altitude_source']}")
+        if not checked:
+            print("  no frame registered to the mosaic: no accuracy figures")
+            continue
+        true_alt = np.median([a for _, _, a in checked])
+        print(
+            f"  priors vs registration to the mosaic ({len(checked)} of {len(flight)} frames, "
+            f"registered height median {true_alt:.1f} m)"
+        )
+        print(f"  {'':<26}{'median':>9}{'|median|':>10}{'p90 |.|':>9}")
+        for row in accuracy_rows(flight, checked):
+            print(row)
 
 
 if __name__ == "__main__":

@@ -20,7 +20,13 @@ from mlauvv.cli import main
 from mlauvv.datasets import load_flight
 from mlauvv.datasets.importer import FlightImportWarning, import_flight
 from mlauvv.datasets.sources import read_gps_csv
-from mlauvv.datasets.track import PairMotion, heading_prior, measure_pair_motion, track_headings
+from mlauvv.datasets.track import (
+    PairMotion,
+    chain_headings,
+    heading_prior,
+    measure_pair_motion,
+    track_headings,
+)
 from mlauvv.datasets.utm import latlon_to_utm, utm_zone
 from mlauvv.errors import DataError
 from mlauvv.framework.latlon import utm_to_latlon
@@ -293,6 +299,26 @@ def test_heading_prior_takes_a_yaw_column_and_corrects_quarter_turns_by_image_mo
     assert "3 frame(s) turned by quarter turns" in source and corr.pairs == 5
     out, source, corr = heading_prior(yaw, "yaw", pos, [])
     assert corr is None and "not checked" in source and out[3] == 225.0
+
+
+def test_chained_headings_follow_the_image_rotation_and_keep_the_base_level():
+    truth = np.array([50.0, 62.0, 48.0, 180.0, 300.0, 10.0, 20.0])  # yawing, then a turn
+    base = truth + np.array([9.0, -12.0, 4.0, 70.0, -60.0, 0.0, 0.0])  # a track lags in turns
+    turns = np.diff(truth)
+    turns = (turns + 180.0) % 360.0 - 180.0
+    pairs = [PairMotion(i, i + 1, 0.1, 0.0, 0.0, 30, turn=t) for i, t in enumerate(turns[:4])]
+    out, chained = chain_headings(base, pairs)
+    assert chained == 5
+    err = (out[:5] - truth[:5] + 180.0) % 360.0 - 180.0
+    assert np.allclose(err, err[0]) and abs(err[0]) <= 9.0  # one level: the base's median
+    assert np.array_equal(out[5:], base[5:])  # outside the run: the base
+
+
+def test_import_can_chain_headings_through_every_pair(tmp_path, rng):
+    d = synthetic_folder(tmp_path, rng, n=5, heading=90)
+    res = import_flight(d, focal_mm=6.0, sensor_mm=(12.0, None), chain=True)
+    assert res.notes["heading_source"].endswith("chained through image rotation on 5 frames")
+    assert np.allclose([r.heading for r in res.flight.records], 90.0, atol=1.5)
 
 
 def test_exif_gps_is_used_when_there_is_no_csv(tmp_path):

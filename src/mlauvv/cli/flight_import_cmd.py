@@ -58,6 +58,12 @@ def import_command(
         "--calibrate-pairs",
         help="Frame pairs registered to calibrate altitude/heading from image motion (0: none).",
     ),
+    chain: bool = typer.Option(
+        False,
+        "--chain-headings",
+        help="Register every consecutive pair and carry headings through their rotation "
+        "(slower; better at a fixed wing's turns).",
+    ),
     force: bool = typer.Option(False, "--force", help="Overwrite an existing manifest."),
 ) -> None:
     """Detect frames, GPS (CSV or EXIF), reference and camera in DIR; write its flight.toml."""
@@ -82,6 +88,7 @@ def import_command(
                 altitude=altitude,
                 interval=interval,
                 calibrate_pairs=calibrate_pairs,
+                chain=chain,
                 force=force,
                 progress=lambda i, n: bar.update(task, completed=i, total=n),
             )

@@ -48,7 +48,12 @@ from mlauvv.datasets.sources import (
     user_path,
     walk,
 )
-from mlauvv.datasets.track import altitude_prior, heading_prior, measure_pair_motion
+from mlauvv.datasets.track import (
+    altitude_prior,
+    chain_headings,
+    heading_prior,
+    measure_pair_motion,
+)
 from mlauvv.datasets.utm import latlon_to_utm, parse_utm_epsg, utm_epsg, utm_zone
 from mlauvv.errors import DataError, GeoreferenceError, InputError, MlauvvError
 from mlauvv.framework.georef import find_world_file
@@ -85,6 +90,7 @@ def import_flight(
     altitude: float | None = None,
     interval: float | None = None,
     calibrate_pairs: int = 48,
+    chain: bool = False,
     force: bool = False,
     progress: Callable[[int, int], None] | None = None,
 ) -> ImportResult:
@@ -95,7 +101,9 @@ def import_flight(
     ``reference`` are paths (relative to ``folder`` or to the working directory). ``sensor_mm``
     is ``(width, height)``, height None = from the frames' aspect. ``interval`` spaces the frames
     evenly in time instead of using the data's timestamps. ``calibrate_pairs``: frame pairs
-    registered to calibrate altitude/heading from image motion (0 = never).
+    registered to calibrate altitude/heading from image motion (0 = never). ``chain``: register
+    every consecutive pair instead and carry headings through them (:func:`.track.chain_headings`;
+    slower, better at a fixed wing's turns).
     """
     root = Path(folder).expanduser()
     if not root.is_dir():
@@ -136,10 +144,9 @@ def import_flight(
         )
     motion = []
     known = np.all(np.isfinite(positions), axis=1)
-    if calibrate_pairs > 0 and known.sum() >= 2:
-        motion = measure_pair_motion(
-            frame_paths, positions, max_pairs=calibrate_pairs, progress=progress
-        )
+    if (calibrate_pairs > 0 or chain) and known.sum() >= 2:
+        wanted = len(frame_paths) if chain else calibrate_pairs
+        motion = measure_pair_motion(frame_paths, positions, max_pairs=wanted, progress=progress)
     where = [r.where for r in rows]
     if altitude is not None:
         if not (math.isfinite(altitude) and altitude > 0):
@@ -165,6 +172,9 @@ def import_flight(
             f"image motion disagrees with {yaw_label} by quarter turns on "
             f"{int(np.count_nonzero(corr.quarter_turns))} frame(s); headings are corrected"
         )
+    if chain and corr is not None:
+        headings, chained = chain_headings(headings, motion)
+        heading_source += f"; chained through image rotation on {chained} frames"
 
     base = manifest.parent
     doc: dict = {

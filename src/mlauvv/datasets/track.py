@@ -298,3 +298,29 @@ def heading_prior(
         ),
         corr,
     )
+
+
+def chain_headings(base: np.ndarray, pairs: Sequence[PairMotion]) -> tuple[np.ndarray, int]:
+    """Headings carried through runs of registered consecutive pairs; ``(headings, chained)``.
+
+    Within a run the heading changes by each pair's image-measured ``turn`` (accurate to about
+    a degree, and it follows a fixed wing's yawing and turns, which a GPS track smooths away);
+    the run's absolute level is the circular median of ``base`` over it. Frames outside any run
+    keep ``base``. ``chained`` counts the frames inside runs.
+    """
+    out = np.array(base, dtype=float)
+    turn = {p.i: p.turn for p in pairs if p.j == p.i + 1}
+    chained, i, n = 0, 0, len(out)
+    while i < n:
+        j, rel = i, [0.0]
+        while j in turn:
+            rel.append(rel[-1] + turn[j])
+            j += 1
+        idx = np.arange(i, j + 1)
+        ok = np.isfinite(out[idx])
+        if j > i and ok.any():
+            level = circular_median((out[idx] - np.array(rel))[ok])
+            out[idx] = (np.array(rel) + level) % 360.0
+            chained += len(idx)
+        i = j + 1
+    return out, chained
