@@ -211,7 +211,11 @@ def run_protocol(
             tr = _train_part(data, split, rng)
         else:
             # The paper: training sets are drawn from the non-validation frames, `split` of all.
+            # The same seed gives split_frames the same per-class permutation as the validation
+            # draw above, so the training part is taken from after the validation frames.
             tr, _ = split_frames(data.labels, train=split, val=val, rng=rng)
+            if np.intersect1d(tr, va).size:  # pragma: no cover - guards the comment above
+                raise DataError("select-eval: training and validation frames overlap")
         train = data.subset(tr)
         y_tr, cmap = make_targets(train, target)
         class_maps[split] = cmap
