@@ -118,6 +118,20 @@ def test_frames_in_the_folder_itself_and_a_geotiff_reference(tmp_path, rng):
     assert ref.contains(*res.flight.positions().T).all()
 
 
+def test_frames_alone_need_an_altitude_and_give_a_flight_without_positions(tmp_path):
+    d = tmp_path / "bare"
+    d.mkdir()
+    for i in range(3):
+        cv2.imwrite(str(d / f"{i}.png"), np.full((10, 12), 40 * i, np.uint8))
+    with pytest.raises(DataError, match="altitude above ground unknown.*pass --altitude METRES"):
+        import_flight(d)
+    with pytest.warns(FlightImportWarning, match="the flight has no positions"):
+        res = import_flight(d, altitude=50.0)
+    assert res.notes["pose_source"].startswith("none") and res.notes["heading_source"] == "none"
+    assert np.isnan(res.flight.positions()).all() and res.flight.records[2].timestamp == 2.0
+    assert "heading_source" not in read_toml(res.manifest)["poses"]
+
+
 def test_options_override_detection(tmp_path, rng):
     d = synthetic_folder(tmp_path, rng)
     res = import_flight(

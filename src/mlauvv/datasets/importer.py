@@ -238,7 +238,8 @@ def import_flight(
         manifest.unlink(missing_ok=True)
         poses_out.unlink(missing_ok=True)
         raise
-    notes["heading_source"], notes["altitude_source"] = heading_source, alt_source
+    notes["heading_source"] = heading_source or "none"
+    notes["altitude_source"] = alt_source
     return ImportResult(manifest, poses_out, flight, notes, said)
 
 

@@ -361,4 +361,5 @@ def find_pose_source(
     rows = poses_from_exif(frame_paths)
     if not any(r.lat is not None for r in rows):
         warn(f"no GPS CSV and no EXIF GPS in {root}: the flight has no positions")
+        return rows, "none (no GPS CSV, no EXIF GPS; EXIF times and camera where present)"
     return rows, "EXIF GPS of the frames"
