@@ -16,6 +16,8 @@ Run: ``python bench/bench_landing.py [--frames 5] [--repeats 20] [--seeds 2] [--
   = |range - true range| to the box centre (the pad's 1.25 m centre square, clipped); no
   disparity prior (the wide bootstrap places the 16-disparity box). The images are perfectly
   rectified and calibrated, so only matching noise remains; the paper's cameras were not.
+  Column ZNCC* degrades the rig: right view 0.5 px lower, 4 more gray levels of noise, fB
+  assumed 1 % too large (a calibration error passes into the range one to one).
 * Tracker: a 640x480 descent; after each frame 2 x ``patterns`` boxes jittered 5 % around the
   true landing box (positives) and elsewhere (negatives, IoU < 0.1) are classified; efficiency
   = accepted positives, FAR = accepted negatives, at the default threshold and swept.
@@ -152,7 +154,7 @@ def distance_table(seeds: int, baselines, ranges):
     scenes = [make_scene(np.random.default_rng(100 + k)) for k in range(seeds)]
     for b in baselines:
         for rz in ranges:
-            errs = {"zncc": [], "sgbm": [], "valid": 0}
+            errs = {"zncc": [], "sgbm": [], "degraded": []}
             for k, scene in enumerate(scenes):
                 centre = np.array([0.0, 0.0, scene.target_z + rz])
                 att = (0.0, 0.0, 30.0 * k)
@@ -172,8 +174,23 @@ def distance_table(seeds: int, baselines, ranges):
                 for name, algo in (("zncc", z), ("sgbm", s)):
                     e = algo.estimate(f.left, f.right, rig=rig, box=box, attitude=att)
                     errs[name].append(abs(e.range_m - truth) if e.valid else np.nan)
+                left, right = degrade(f.left, f.right, np.random.default_rng(k))
+                e = z.estimate(left, right, rig=StereoRig(cam, 1.01 * b), box=box, attitude=att)
+                errs["degraded"].append(abs(e.range_m - truth) if e.valid else np.nan)
             rows[(b, rz)] = errs
     return rows
+
+
+def degrade(left, right, rng):
+    """A cheaper rig: right view 0.5 px lower (rectification error), 4 gray levels more noise."""
+    h, w = right.shape
+    m = np.float32([[1, 0, 0], [0, 1, 0.5]])
+    right = cv2.warpAffine(right, m, (w, h), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
+    out = []
+    for img in (left, right):
+        noisy = img.astype(np.float32) + rng.normal(0, 4.0, img.shape).astype(np.float32)
+        out.append(np.clip(noisy, 0, 255).astype(np.uint8))
+    return out
 
 
 PAPER_DIST = {
@@ -220,19 +237,21 @@ def main() -> None:
         f"\nDistance error |range - truth| (m), mean of {args.seeds} scenes, f = {DEFAULT_CAMERA.fx:.0f} px"
     )
     print(
-        f"{'B (m)':>6s} {'Z (m)':>6s} {'d (px)':>7s} {'Z^2/fB':>8s} {'ZNCC':>8s} {'SGBM':>8s} {'paper':>10s}"
+        f"{'B (m)':>6s} {'Z (m)':>6s} {'d (px)':>7s} {'Z^2/fB':>8s} {'ZNCC':>8s} {'SGBM':>8s} {'ZNCC*':>8s} {'paper':>10s}"
     )
     for (b, rz), e in rows.items():
         d = DEFAULT_CAMERA.fx * b / rz
-        zn, sg = (
-            np.nanmean(e["zncc"]) if not np.all(np.isnan(e["zncc"])) else np.nan,
-            np.nanmean(e["sgbm"]) if not np.all(np.isnan(e["sgbm"])) else np.nan,
+        zn, sg, dg = (
+            np.nanmean(e[k]) if not np.all(np.isnan(e[k])) else np.nan
+            for k in ("zncc", "sgbm", "degraded")
         )
         inv = sum(np.isnan(e["zncc"]))
         print(
-            f"{b:6.2f} {rz:6.1f} {d:7.1f} {rz * rz / (DEFAULT_CAMERA.fx * b):8.3f} {zn:8.4f} {sg:8.4f} {PAPER_DIST.get((b, rz), ''):>10s}"
+            f"{b:6.2f} {rz:6.1f} {d:7.1f} {rz * rz / (DEFAULT_CAMERA.fx * b):8.3f} {zn:8.4f} {sg:8.4f} {dg:8.4f} {PAPER_DIST.get((b, rz), ''):>10s}"
             + (f"  ({inv} invalid)" if inv else "")
         )
+
+    print("ZNCC*: right view 0.5 px lower, +4 gray levels noise, fB assumed 1 % too large")
 
     track = render_descent(seed=1, n_frames=args.track_frames)
     print(
