@@ -242,7 +242,9 @@ def test_the_innovation_gate_rejects_a_confident_fix_far_from_the_prediction_and
 def test_a_lost_filter_relocalises_by_a_whole_reference_search_and_replay_agrees():
     flight = track_flight(8)
     start = np.asarray(flight.records[0].position) + np.array([60.0, -45.0])
-    cfg = NavigatorConfig(relocalize_after=2)
+    # A 20 m window cannot hold the 36x45 m footprint, so no windowed fix is valid; 3 sigma
+    # (15 m) exceeds half the window: lost once two frames in a row lack a fix.
+    cfg = NavigatorConfig(relocalize_after=2, window_m=20.0)
     regs = registries()
     nav = Navigator(
         chooser=FixedChooser(PIPELINE),
@@ -251,7 +253,6 @@ def test_a_lost_filter_relocalises_by_a_whole_reference_search_and_replay_agrees
         config=cfg,
     )
     steps = list(nav.run(flight, start=start, rng=np.random.default_rng(3)))
-    assert steps[0].fix.reason.startswith("gated: innovation")  # 75 m from the prior
     reloc = [s for s in steps if s.fusion_status == "relocalised"]
     assert reloc and reloc[0].fix.reason.startswith("relocalisation")
     assert np.linalg.norm(steps[-1].estimate - steps[-1].truth) < 3.0

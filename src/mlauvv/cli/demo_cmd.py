@@ -24,19 +24,23 @@ DEMO_PIPELINES = ",".join(p.replace("+mlp+", "+mlp-lut+") for p in PAPER_PIPELIN
 def demo_steps(
     workdir: Path, *, train_seed: int, fly_seed: int, stride: int, frames: int, preset: str
 ):
-    """The demo's commands, as argument lists for :func:`mlauvv.cli.main`."""
+    """The demo's commands, as argument lists for :func:`mlauvv.cli.main`.
+
+    Everything runs in this process (``--workers 1``): painting a synthetic world costs more
+    than evaluating 241 frames, and worker processes would each paint it again.
+    """
     t0, t1 = workdir / "train_table.csv", workdir / "validate_table.csv"
     model, run = workdir / "selector.json", workdir / "run.mcap"
     return [
         (
             "Performance mapping of the training flight (Table 1)",
             ["evaluate", f"synthetic:{train_seed}:{preset}", "-p", DEMO_PIPELINES, "--stride",
-             str(stride), "--out", str(t0)],
+             str(stride), "--workers", "1", "--out", str(t0)],
         ),
         (
             "Performance mapping of a second flight, for validation",
             ["evaluate", f"synthetic:{fly_seed}:{preset}", "-p", DEMO_PIPELINES, "--stride",
-             str(stride), "--out", str(t1)],
+             str(stride), "--workers", "1", "--out", str(t1)],
         ),
         (
             "Training the MLP selector on the first flight",

@@ -210,8 +210,11 @@ class NavigatorConfig:
     gate_chi2: float | None = CHI2_2DOF_999
     """Innovation gate on the fixes (see :func:`innovation_gate`); None turns it off."""
     relocalize_after: int | None = 10
-    """After this many frames in a row without an accepted fix the filter is taken as lost: the
-    next frame is matched over the whole reference and its fix bypasses the gate (None: never)."""
+    """The filter is taken as lost after this many frames in a row without an accepted fix
+    *and* once its 3-sigma radius exceeds half the search window (the window can no longer be
+    trusted to hold the drone): the frame is then matched over the whole reference and a valid
+    fix re-seeds the filter (None: never). A lone false match of a whole-reference search is
+    far likelier than one in a window, hence both conditions."""
 
     def __post_init__(self) -> None:
         if self.window_m is not None and not (np.isfinite(self.window_m) and self.window_m > 0):
@@ -327,9 +330,7 @@ class Navigator:
                     "selector",
                     faults[-1].error + f"; fell back to {choice.pipeline}",
                 )
-            lost = self.config.relocalize_after is not None and (
-                misses >= self.config.relocalize_after
-            )
+            lost = self._lost(misses, predicted.covariance)
             fix = self._fix(frame, ref, prediction, choice.pipeline, faults, stage, lost, misses)
             fix = innovation_gate(fix, prediction, predicted.covariance, self.config.gate_chi2)
             misses = 0 if fix.valid else misses + 1
@@ -413,6 +414,15 @@ class Navigator:
         if not np.isfinite(s).all():
             raise DataError(f"navigator: start position {s.tolist()} is not finite")
         return s
+
+    def _lost(self, misses: int, covariance: np.ndarray) -> bool:
+        if self.config.relocalize_after is None or misses < self.config.relocalize_after:
+            return False
+        from mlauvv.framework.localize import DEFAULT_WINDOW_M
+
+        window = self.config.window_m or DEFAULT_WINDOW_M
+        sigma = float(np.sqrt(max(np.linalg.eigvalsh(covariance).max(), 0.0)))
+        return 3.0 * sigma > window / 2
 
     def _fix(self, frame, ref, prediction, name, faults, stage, lost, misses) -> Measurement:
         def locate():
