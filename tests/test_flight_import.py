@@ -172,6 +172,9 @@ def test_out_writes_the_manifest_elsewhere_with_paths_into_the_data(tmp_path, rn
     assert len(load_flight(res.manifest)) == 6
     named = import_flight(d, out=tmp_path / "x" / "mine.toml", calibrate_pairs=0)
     assert named.poses_csv == tmp_path / "x" / "mine_poses.csv"
+    rel = import_flight(d, out=tmp_path / "rel", relative=True, calibrate_pairs=0)
+    assert read_toml(rel.manifest)["frames"]["glob"] == "../data/frames/*.png"
+    assert len(load_flight(rel.manifest)) == 6
 
 
 def test_latitude_longitude_columns_become_utm_of_their_zone(tmp_path, rng):

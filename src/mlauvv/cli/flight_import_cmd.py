@@ -64,6 +64,9 @@ def import_command(
         help="Register every consecutive pair and carry headings through their rotation "
         "(slower; better at a fixed wing's turns).",
     ),
+    relative: bool = typer.Option(
+        False, "--relative", help="With --out: data paths relative to the manifest (with ..)."
+    ),
     force: bool = typer.Option(False, "--force", help="Overwrite an existing manifest."),
 ) -> None:
     """Detect frames, GPS (CSV or EXIF), reference and camera in DIR; write its flight.toml."""
@@ -89,6 +92,7 @@ def import_command(
                 interval=interval,
                 calibrate_pairs=calibrate_pairs,
                 chain=chain,
+                relative=relative,
                 force=force,
                 progress=lambda i, n: bar.update(task, completed=i, total=n),
             )

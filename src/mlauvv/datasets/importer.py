@@ -91,6 +91,7 @@ def import_flight(
     interval: float | None = None,
     calibrate_pairs: int = 48,
     chain: bool = False,
+    relative: bool = False,
     force: bool = False,
     progress: Callable[[int, int], None] | None = None,
 ) -> ImportResult:
@@ -103,7 +104,8 @@ def import_flight(
     evenly in time instead of using the data's timestamps. ``calibrate_pairs``: frame pairs
     registered to calibrate altitude/heading from image motion (0 = never). ``chain``: register
     every consecutive pair instead and carry headings through them (:func:`.track.chain_headings`;
-    slower, better at a fixed wing's turns).
+    slower, better at a fixed wing's turns). ``relative``: write data paths outside the
+    manifest's folder relative to it (with ``..``) instead of absolute.
     """
     root = Path(folder).expanduser()
     if not root.is_dir():
@@ -182,7 +184,7 @@ def import_flight(
         "version": VERSION,
         "name": root.resolve().name,
         "crs": crs,
-        "frames": _frames_table(frame_paths, base),
+        "frames": _frames_table(frame_paths, base, relative),
         "poses": {
             "csv": poses_out.name,
             "heading_source": heading_source,
@@ -200,7 +202,7 @@ def import_flight(
     else:
         warn(f"frames have {len(set(sizes))} sizes; the camera is scaled to each frame's size")
     if ref_path is not None:
-        doc["reference"] = {"image": _rel(ref_path, base), "crs": crs}
+        doc["reference"] = {"image": _rel(ref_path, base, relative), "crs": crs}
     doc["metadata"] = {"importer": "mlauvv flight import", **notes}
     listed = doc["frames"].get("files")
     table = [
@@ -250,14 +252,15 @@ def _manifest_path(root: Path, out: str | Path | None) -> Path:
     return p if p.suffix.lower() == ".toml" else p / MANIFEST_NAME
 
 
-def _rel(p: Path, base: Path) -> str:
-    # Relative inside the manifest's folder (the folder can move); absolute elsewhere.
+def _rel(p: Path, base: Path, relative: bool = False) -> str:
+    # Relative inside the manifest's folder (the folder can move); elsewhere absolute, or with
+    # ".." when asked (manifest and data move together, e.g. repo beside ../shared/data).
     # Symlinks are kept (not resolved): a folder of links to the data is still relative.
     p, base = Path(os.path.abspath(p)), Path(os.path.abspath(base))
     try:
         return p.relative_to(base).as_posix()
     except ValueError:
-        return p.as_posix()
+        return Path(os.path.relpath(p, base)).as_posix() if relative else p.as_posix()
 
 
 def _is_geotiff(p: Path) -> bool:
@@ -402,15 +405,17 @@ def _positions(rows, crs, notes, warn) -> tuple[np.ndarray, str | None]:
     return pos, target
 
 
-def _frames_table(paths: list[Path], base: Path) -> dict:
+def _frames_table(paths: list[Path], base: Path, relative: bool) -> dict:
     d = paths[0].parent
     suffixes = {p.suffix for p in paths}
     if all(p.parent == d for p in paths) and len(suffixes) == 1:
-        rel = _rel(d, base)
+        rel = _rel(d, base, relative)
         prefix = "" if rel == "." else globlib.escape(rel) + "/"
-        pattern = prefix + "*" + suffixes.pop()
-        full = pattern if Path(rel).is_absolute() else globlib.escape(str(base)) + "/" + pattern
-        matched = sorted((Path(p) for p in globlib.glob(full)), key=str)
-        if matched == paths:  # the glob gives these frames, in this (capture) order
+        suffix = suffixes.pop()
+        pattern = prefix + "*" + suffix
+        # Globbed in the frames' folder itself: the manifest's folder may not exist yet.
+        matched = sorted(globlib.glob(globlib.escape(str(d)) + "/*" + suffix), key=os.path.normpath)
+        # The glob must give these frames, in this (capture) order.
+        if [os.path.normpath(p) for p in matched] == [os.path.normpath(p) for p in paths]:
             return {"glob": pattern}
-    return {"files": [_rel(p, base) for p in paths]}
+    return {"files": [_rel(p, base, relative) for p in paths]}
