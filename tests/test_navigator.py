@@ -6,13 +6,13 @@ import functools
 
 import numpy as np
 import pytest
+from tests.matching_helpers import _load, make_record, map_of_pixel, textured_reference
 
 from mlauvv.errors import ConfigError, DataError
 from mlauvv.framework.flyrun import FlyConfig, refuse, run_fly
 from mlauvv.framework.navigator import FixedChooser, Navigator, NavigatorConfig, SelectorChooser
 from mlauvv.framework.registry import registries
 from mlauvv.framework.types import Flight, Measurement
-from tests.matching_helpers import _load, make_record, map_of_pixel, textured_reference
 
 PIPELINE = "gauss+canny+ncc"
 VO = "sift"  # the blurred-noise test texture has too few ORB/FAST corners

@@ -288,6 +288,7 @@ class Navigator:
         last_vo: tuple[Measurement, float | None, float] | None = None
         coasted = 0
         misses = 0
+        candidate: np.ndarray | None = None
         n = 0
         for frame in flight:
             faults: list[Fault] = []
@@ -332,6 +333,10 @@ class Navigator:
                 )
             lost = self._lost(misses, predicted.covariance)
             fix = self._fix(frame, ref, prediction, choice.pipeline, faults, stage, lost, misses)
+            if lost:
+                fix, candidate = self._confirm(fix, candidate, vo_meas)
+            else:
+                candidate = None
             fix = innovation_gate(fix, prediction, predicted.covariance, self.config.gate_chi2)
             misses = 0 if fix.valid else misses + 1
             status = self._timed(
@@ -414,6 +419,27 @@ class Navigator:
         if not np.isfinite(s).all():
             raise DataError(f"navigator: start position {s.tolist()} is not finite")
         return s
+
+    @staticmethod
+    def _confirm(
+        fix: Measurement, candidate: np.ndarray | None, vo: Measurement | None
+    ) -> tuple[Measurement, np.ndarray | None]:
+        """A whole-reference fix re-seeds the filter only when the previous frame's one, moved
+        by this frame's VO displacement, agrees with it: a lone false match must not win."""
+        if not (fix.valid and fix.reason.startswith(RELOCALIZE_PREFIX)):
+            return fix, candidate
+        if candidate is not None:
+            moved = vo.position if vo is not None and vo.valid else np.zeros(2)
+            spread = 0.0
+            if vo is not None and vo.valid and vo.covariance is not None:
+                spread = float(np.sqrt(max(np.trace(vo.covariance), 0.0)))
+            if np.linalg.norm(fix.position - (candidate + moved)) <= max(10.0, 3 * spread):
+                return fix, None
+        unconfirmed = fix.with_(
+            valid=False,
+            reason="unconfirmed whole-reference fix: waiting for the next frame to agree",
+        )
+        return unconfirmed, fix.position.copy()
 
     def _lost(self, misses: int, covariance: np.ndarray) -> bool:
         if self.config.relocalize_after is None or misses < self.config.relocalize_after:
