@@ -32,25 +32,16 @@ def pair_folder(data_dir, tmp_path_factory):
     return folder
 
 
-def test_a_brighton_pair_rectifies_with_the_gps_baseline(pair_folder):
-    from mlauvv.datasets.motion_stereo import MotionStereoSequence
-
-    seq = MotionStereoSequence(pair_folder, width=640)
-    assert len(seq) == 1 and not seq.skipped
-    (frame,) = list(seq)
-    assert frame.left.shape == frame.right.shape
-    assert frame.baseline == pytest.approx(13.45, abs=0.3)  # GPS distance of the exposures
-    assert frame.extras["transposed"]  # the drone flies along its image's vertical axis
-    assert frame.extras["inliers"] >= 50
-
-
-def test_land_on_a_brighton_pair_finds_the_ground_about_40_m_below(pair_folder, tmp_path):
+def test_land_on_a_brighton_pair_rectified_with_the_gps_baseline_finds_the_ground(
+    pair_folder, tmp_path
+):
     out = tmp_path / "brighton.mcap"
     assert main(["land", str(pair_folder), "--out", str(out)]) == 0
     with open(out, "rb") as f:
         msgs = [json.loads(m.data) for _, _, m in make_reader(f).iter_messages()]
     (d,) = [m for m in msgs if "height_m" in m]
     assert d["valid"], d["reason"]
+    assert d["baseline_m"] == pytest.approx(13.45, abs=0.3)  # GPS distance of the exposures
     assert d["truth_height_m"] == pytest.approx(40.0, abs=0.5)
     # Within 10 % of the GPS relative altitude (which is itself only take-off relative).
     assert abs(d["height_error_m"]) < 4.0

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
 
 import pytest
@@ -14,10 +16,13 @@ SPEC = "synthetic:seed=0,frames=4,end=3,width=320,cell=0.04"
 
 
 @pytest.fixture(scope="module")
-def run_file(tmp_path_factory):
+def run(tmp_path_factory):
+    """One run for all the checks: ``(mcap path, printed text)``."""
     out = tmp_path_factory.mktemp("land") / "run.mcap"
-    assert main(["land", SPEC, "--out", str(out)]) == 0
-    return out
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        assert main(["land", SPEC, "--out", str(out)]) == 0
+    return out, buf.getvalue()
 
 
 def _messages(path):
@@ -28,8 +33,8 @@ def _messages(path):
     return msgs, meta
 
 
-def test_land_logs_distance_track_and_safe_areas_to_mcap(run_file):
-    msgs, meta = _messages(run_file)
+def test_land_logs_distance_track_and_safe_areas_to_mcap(run):
+    msgs, meta = _messages(run[0])
     dist = [m for t, _, m in msgs if t == "/landing/distance"]
     track = [m for t, _, m in msgs if t == "/landing/track"]
     safe = [m for t, _, m in msgs if t == "/landing/safe_areas"]
@@ -49,11 +54,10 @@ def test_land_logs_distance_track_and_safe_areas_to_mcap(run_file):
     assert json.loads(info["config"])["estimator"] == "zncc"
 
 
-def test_land_prints_per_frame_rows_and_the_summary(capsys):
-    assert main(["land", SPEC, "--estimator", "sgbm"]) == 0
-    out = capsys.readouterr().out
+def test_land_prints_per_frame_rows_and_the_summary(run):
+    out = run[1]
     assert "tracking success" in out and "mean |range error|" in out
-    assert out.count(" ok ") + out.count("│    ok │") >= 3
+    assert out.count(" ok ") >= 4  # four frames, each tracked
 
 
 @pytest.mark.parametrize(

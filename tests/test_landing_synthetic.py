@@ -13,10 +13,10 @@ from mlauvv.errors import ConfigError
 def test_descent_is_deterministic_per_seed():
     a = small_frame(0, 1)
     b = render_descent(seed=0, n_frames=8, camera=SMALL_CAMERA, cell=0.04)[1]
-    c = small_frame(3, 1)
     np.testing.assert_array_equal(a.left, b.left)
     np.testing.assert_array_equal(a.right, b.right)
-    assert not np.array_equal(a.left, c.left)
+    s5, s6 = (make_scene(np.random.default_rng(k), cell=0.08).height for k in (5, 6))
+    assert not np.array_equal(s5, s6)
 
 
 def test_descent_heights_range_and_truth_are_consistent():

@@ -236,6 +236,7 @@ def _row(sequence, frame, box, est, res, anchor) -> dict[str, Any]:
         "valid": bool(est.valid),
         "reason": est.reason,
         "box": _box_list(box),
+        "baseline_m": float(frame.baseline),
         "ed_m": f(est.ed_m),
         "range_m": f(est.range_m),
         "height_m": f(est.height_m),

@@ -37,6 +37,7 @@ DISTANCE = JsonTopic(
             "valid": {"type": "boolean"},
             "reason": {"type": "string"},
             "box": _BOX,
+            "baseline_m": {"type": "number"},
             "ed_m": _NUM,
             "range_m": _NUM,
             "height_m": _NUM,
