@@ -124,6 +124,10 @@ def _fmt(v: float, pct: bool = False) -> str:
     return f"{100 * v:.1f} %" if pct else f"{v:.1f}"
 
 
+def _gap(v: float) -> str:
+    return f"{v:.2f}" if np.isfinite(v) else "n/a"
+
+
 @app.command("features")
 def features_command(
     flight: str = typer.Argument(..., help="Flight folder or synthetic:SEED[:PRESET[:N]]."),
@@ -207,7 +211,7 @@ def train_command(
         _fmt(ev.accumulated_error(vdata, pred)),
         f"{_fmt(ev.accumulated_error(vdata, np.full(n, sbs)))} ({sbs})",
         _fmt(float(vdata.error_filled[np.arange(n), np.argmin(vdata.cost, axis=1)].sum())),
-        _fmt(ev.closed_gap(sbs_cost, vbs_cost, ev.accumulated_cost(vdata, pred))),
+        _gap(ev.closed_gap(sbs_cost, vbs_cost, ev.accumulated_cost(vdata, pred))),
     )
     console.print(t)
     if cv:
@@ -324,7 +328,7 @@ def select_eval_command(
     for p, e in rep.fixed_error.items():
         t3.add_row(p, _fmt(e), "")
     for r in rep.at_split(top):
-        t3.add_row(f"adaptive: {r.selector}", _fmt(r.accumulated_error), _fmt(r.closed_gap))
+        t3.add_row(f"adaptive: {r.selector}", _fmt(r.accumulated_error), _gap(r.closed_gap))
     console.print(t3)
     best_fixed = min(rep.fixed_error.values())
     console.print(
