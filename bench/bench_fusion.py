@@ -1,6 +1,11 @@
 """Benchmark: one NExt-PF frame (predict + update + estimate) with 1,000 particles, per q.
 
 Run: ``python bench/bench_fusion.py [--particles 1000] [--frames 400] [--repeat 5]``.
+
+A second table sweeps q on the same simulated measurements (10 % gross outliers of 40 m among
+4 m fixes, 10 % missing, biased VO) and prints the mean position error per q over 3 seeds
+against VO alone and the fixes alone: the fusion problem without vision, where the heavy tails
+of q > 1 are meant to pay.
 Measurements come from :func:`mlauvv.framework.simulate.simulate_sequence` (fixed seed), so
 resampling happens as often as in a real flight. The reference operation, timed in the same
 run and on the same particle count, is one ``(M, 2) @ (2, 2)`` product plus ``np.exp`` of
@@ -86,6 +91,32 @@ def main() -> None:
             f"{q:>5.2f} {r['step']:>8.1f} {r['predict']:>8.1f} {r['update']:>8.1f} "
             f"{r['estimate']:>9.1f} {r['resampled']:>10.0%} {ref:>7.1f} {r['step'] / ref:>9.1f}"
         )
+
+    accuracy_sweep(a.particles)
+
+
+def accuracy_sweep(particles: int, seeds: tuple[int, ...] = (0, 1, 2), frames: int = 300) -> None:
+    from mlauvv.framework.metrics import ErrorStats
+
+    qs = (0.5, 1.0, 1.5, 2.0, 2.57, 2.9)
+    rows: dict[str, list[float]] = {f"q={q:g}": [] for q in qs}
+    rows["VO alone"], rows["fixes alone"] = [], []
+    for seed in seeds:
+        seq = simulate_sequence(n_frames=frames, seed=seed)
+        truth = np.array([s.truth for s in seq])
+        fixes = np.array([s.fix.position for s in seq])  # NaN where missing
+        vo = np.cumsum([np.zeros(2)] + [s.displacement.position for s in seq[1:]], axis=0)
+        rows["VO alone"].append(ErrorStats.of(vo + truth[0], truth).mean)
+        rows["fixes alone"].append(ErrorStats.of(fixes, truth).mean)
+        for q in qs:
+            f = registries().fusers.create("nextpf", q=q, n_particles=particles)
+            f.initialize(truth[0], np.eye(2) * 25.0, rng=np.random.default_rng(seed))
+            est = np.array([f.step(s.displacement, s.fix).mean for s in seq])
+            rows[f"q={q:g}"].append(ErrorStats.of(est, truth).mean)
+    print(f"\naccuracy on simulated measurements ({frames} frames, seeds {list(seeds)}):")
+    print(f"{'':12} {'mean error (m)':>15}   per seed")
+    for k, v in rows.items():
+        print(f"{k:12} {np.mean(v):>15.2f}   {' '.join(f'{x:.2f}' for x in v)}")
 
 
 if __name__ == "__main__":
