@@ -90,6 +90,11 @@ def _read(path: Path) -> RunData:
     return run
 
 
+def _say(text: str) -> None:
+    # soft_wrap: a long path stays on one line (greppable), whatever the terminal width.
+    console.print(text, soft_wrap=True, highlight=False)
+
+
 def _out() -> Console:
     # Piped into a file the table keeps its width instead of wrapping at 80 columns.
     return console if console.is_terminal else Console(width=160)
@@ -110,7 +115,7 @@ def replay(
     run = _read(run_path)
     logged = _describe(run.fuser_name, run.fuser_params, run.seed)
     extra = {f"fused, logged: {logged}": run.estimate}
-    console.print(f"{run_path}: {len(run)} frames{' (truncated)' if run.truncated else ''}")
+    _say(f"{run_path}: {len(run)} frames{' (truncated)' if run.truncated else ''}")
     options = (q, particles, fuser, seed, gate_chi2)
     if all(v is None for v in options) and run.fuser_name == "nextpf":
         if float(run.fuser_params.get("q", 1.0)) != 1.0:
@@ -129,7 +134,7 @@ def replay(
         if name == run.fuser_name and same_setup:
             diff = float(np.nanmax(np.abs(est - run.estimate))) if len(est) else 0.0
             same = np.array_equal(est, run.estimate, equal_nan=True)
-            console.print(
+            _say(
                 "replay reproduces the logged estimates exactly"
                 if same
                 else f"[red]replay differs from the log by up to {diff:.3g} m[/]"
@@ -182,18 +187,16 @@ def sweep_q(
     log = run.flight_log()
     a = log.arrays()
     vo, cv = ErrorStats.of(a["vo"], a["truth"]).mean, ErrorStats.of(a["fix"], a["truth"]).mean
-    console.print(
+    _say(
         f"{run_path}: {len(run)} frames, {n} values of q in (0, 3), innovation gate "
         f"{'off' if gate is None else gate}"
     )
-    console.print(f"best q* = {q_star:.3f}: mean error {e_star:.3f} m")
-    console.print(f"q = 1 (Gaussian PF): mean error {at1:.3f} m")
-    console.print(
-        f"ratio q*/q=1 {e_star / at1:.3f}; VO alone {_fmt(vo, 3)} m, CV alone {_fmt(cv, 3)} m"
-    )
+    _say(f"best q* = {q_star:.3f}: mean error {e_star:.3f} m")
+    _say(f"q = 1 (Gaussian PF): mean error {at1:.3f} m")
+    _say(f"ratio q*/q=1 {e_star / at1:.3f}; VO alone {_fmt(vo, 3)} m, CV alone {_fmt(cv, 3)} m")
     if plot is not None:
         _plot(plot, qs, errs, q_star, e_star, at1, vo, cv, run_path.name)
-        console.print(f"plot: {plot}")
+        _say(f"plot: {plot}")
 
 
 def _plot(path, qs, errs, q_star, e_star, at1, vo, cv, title) -> None:
