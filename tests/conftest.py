@@ -9,6 +9,10 @@ import pytest
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 
+# CLI output is checked as text: a wide console keeps rich from wrapping long paths mid-phrase
+# (the consoles are created when mlauvv.cli is first imported, after this file).
+os.environ.setdefault("COLUMNS", "250")
+
 
 def find_data_dir() -> Path | None:
     """The real-data directory, or None when it is not on this machine."""
