@@ -31,6 +31,7 @@ from typing import Any
 
 import cv2
 import numpy as np
+import scipy.fft as sfft
 
 from mlauvv.errors import ConfigError, InputError
 from mlauvv.framework.base import Algorithm
@@ -258,24 +259,18 @@ class PhaseMatcher(_SurfaceMatcher):
             return "constant search region (no edges/texture in the reference window): phase correlation undefined"
         h, w = t.shape
         big_h, big_w = s.shape
-        fh, fw = cv2.getOptimalDFTSize(big_h), cv2.getOptimalDFTSize(big_w)
-        sp = np.zeros((fh, fw), np.float32)
-        sp[:big_h, :big_w] = s - float(s.mean())
-        tp = np.zeros((fh, fw), np.float32)
-        tz = t.astype(np.float32) - float(t[m].mean() if m is not None else t.mean())
+        size = (sfft.next_fast_len(big_h, True), sfft.next_fast_len(big_w, True))
+        tz = t.astype(np.float32) - np.float32(t[m].mean() if m is not None else t.mean())
         if m is not None:
             tz[~m] = 0.0
-        tp[:h, :w] = tz
-        fs = cv2.dft(sp, flags=cv2.DFT_COMPLEX_OUTPUT)
-        ft = cv2.dft(tp, flags=cv2.DFT_COMPLEX_OUTPUT)
-        cross = cv2.mulSpectrums(fs, ft, 0, conjB=True)
-        # Whiten in place through a complex view: slicing re/im planes for cv2.magnitude and
-        # broadcasting the division over them cost more than the three DFTs together.
-        c = cross.view(np.complex64)[..., 0]
-        mag = np.abs(c)
-        mag += self.eps * float(mag.max()) + 1e-30
-        c /= mag
-        corr = cv2.idft(cross, flags=cv2.DFT_REAL_OUTPUT | cv2.DFT_SCALE)
+        # Real FFTs (half spectra, zero-padded by ``s=``), whitened in place: about half the
+        # cost of OpenCV's full complex DFTs plus a separate magnitude pass.
+        cross = sfft.rfft2(s.astype(np.float32) - np.float32(s.mean()), s=size, workers=1)
+        cross *= np.conjugate(sfft.rfft2(tz, s=size, workers=1))
+        mag = np.abs(cross)
+        mag += np.float32(self.eps * float(mag.max()) + 1e-30)
+        cross /= mag
+        corr = sfft.irfft2(cross, s=size, workers=1)
         return corr[: big_h - h + 1, : big_w - w + 1].copy(), None
 
 
