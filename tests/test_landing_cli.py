@@ -75,3 +75,21 @@ def test_bad_arguments_give_one_line_and_exit_code_2(argv, message, capsys):
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert message in err.replace("\n", " ")
+
+
+def test_land_can_track_the_best_safe_area_or_measure_the_centre_untracked(tmp_path):
+    from mlauvv.plugins.landing.run import LandingConfig, land
+    from mlauvv.plugins.landing.sequence import open_sequence
+
+    seq = open_sequence("synthetic:seed=2,frames=2,end=5,width=240,cell=0.04")
+    out = tmp_path / "safe.mcap"
+    run = land(seq, LandingConfig(box="safe"), out=out)
+    msgs, _ = _messages(out)
+    (safe,) = [m for t, _, m in msgs if t == "/landing/safe_areas"]
+    assert safe["candidates"] and safe["chosen"] == safe["candidates"][0]["box"]
+    assert run.rows[0]["distance"]["box"] == safe["chosen"]
+    assert sum(c["truly_safe"] for c in safe["candidates"]) >= len(safe["candidates"]) - 1
+    untracked = land(seq, LandingConfig(box="centre", track=False))
+    assert all(r["track"] is None for r in untracked.rows)
+    assert untracked.rows[0]["distance"]["box"] == [80, 60, 80, 60]
+    assert untracked.summary["tracking_success"] is None
