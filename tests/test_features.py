@@ -133,3 +133,17 @@ def test_bad_specs_are_refused():
 def test_non_image_input_is_an_input_error():
     with pytest.raises(InputError):
         Stats8Features().extract(np.zeros((4, 4), np.float32))
+
+
+@pytest.mark.realdata
+def test_stats8_on_real_seneca_frames(data_dir):
+    from mlauvv.framework.imageio import read_image
+
+    frames = sorted((data_dir / "seneca" / "frames_900").glob("*.jpg"))[:3]
+    if not frames:
+        pytest.skip("no Seneca frames")
+    X = extract_many(make_features("stats8"), [read_image(p, gray=True) for p in frames])
+    assert X.shape == (len(frames), 8) and np.all(np.isfinite(X))
+    s = dict(zip(NAMES, X[0], strict=True))
+    assert 0 < s["std"] < 128 and 0 < s["entropy"] <= 8
+    assert s["range"] == s["max"] - s["min"] and 0 < s["canny_pct"] < 50
