@@ -271,6 +271,9 @@ def main() -> None:
             jitter=0.05,
         )
         eff, far, npos, nneg = run.matching()
+        if not (run.pos_distances and run.neg_distances):
+            print(f"{norm:5s} no patterns (the true box left the image in every frame)")
+            continue
         neg = np.sort(np.concatenate(run.neg_distances))
         thr8 = int(neg[int(0.08 * len(neg))]) - 1 if len(neg) else 0
         eff8, far8, _, _ = run.matching(thr8)
