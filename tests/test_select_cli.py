@@ -113,6 +113,7 @@ def test_features_command_on_a_synthetic_flight(tmp_path, capsys):
     df = read_feature_table(out, ["mean", "std", "entropy", "max", "min", "range",
                                   "canny_pct", "sobel_pct"])  # fmt: skip
     assert df["frame"].tolist() == [0, 1, 2]
+    assert list(df.columns[:3]) == ["frame", "frame_name", "label"] and df["label"].all()
 
 
 # -- bad input: one line on stderr, exit code 2 ------------------------------------------------

@@ -16,7 +16,7 @@ from mlauvv.selectors.targets import (
     per_frame_targets,
     split_frames,
 )
-from selection_helpers import BEST, CLASSES, PIPELINES, make_problem
+from selection_helpers import BEST, CLASSES, FEATURES, PIPELINES, make_problem
 
 
 def _row(frame, pipeline, error, runtime=10.0, label="road", valid=True):
@@ -169,3 +169,9 @@ def test_features_of_another_flight_or_missing_frames_are_refused():
     other.loc[0, "frame_name"] = "elsewhere"
     with pytest.raises(DataError, match="another flight"):
         d.with_features(other)
+    # Same names, other labels: e.g. a synthetic flight re-rendered by a newer world version.
+    relabelled = feats.assign(label=d.labels.copy())
+    assert d.with_features(relabelled).feature_names == tuple(FEATURES)
+    relabelled.loc[2, "label"] = "smooth" if d.labels[2] != "smooth" else "road"
+    with pytest.raises(DataError, match=r"1 frame\(s\) disagree on the label, e.g. frame 2"):
+        d.with_features(relabelled)

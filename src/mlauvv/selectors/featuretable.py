@@ -5,9 +5,11 @@ and recomputing them means re-opening (or re-rendering) the flight. ``mlauvv fea
 --out T.features.csv`` computes them once; ``mlauvv train --table T.csv`` then finds
 ``T.features.csv`` beside the table (or takes ``--features-table`` / ``--flight``).
 
-CSV layout: header ``frame,frame_name,<feature names...>``, one row per frame, floats written
-with ``repr`` precision (exact round trip). The extractor spec is not stored; the column names
-must equal the spec's ``feature_names`` (checked on use).
+CSV layout: header ``frame,frame_name,label,<feature names...>``, one row per frame, floats
+written with ``repr`` precision (exact round trip). The extractor spec is not stored; the column
+names must equal the spec's ``feature_names`` (checked on use). ``frame_name`` and ``label``
+identify the frames: a performance table whose names or labels disagree is refused (features of
+another flight, or of an older version of a synthetic flight whose frames kept their names).
 """
 
 from __future__ import annotations
@@ -21,6 +23,9 @@ import pandas as pd
 from mlauvv.errors import DataError, InputError
 from mlauvv.framework.registry import Registries
 from mlauvv.plugins.features import make_features
+
+ID_COLUMNS = ("frame", "frame_name", "label")
+"""Columns of a feature table that identify a frame rather than describe it."""
 
 
 def default_feature_path(table_path: str | Path) -> Path:
@@ -49,7 +54,7 @@ def compute_feature_table(
     absent = [f for f in wanted if f not in pos]
     if absent:
         raise DataError(f"flight {getattr(flight, 'name', '')!r} has no frames {absent[:10]}")
-    rows, names = [], []
+    rows, names, labels = [], [], []
     for k, f in enumerate(wanted):
         frame = flight[pos[f]]
         try:
@@ -57,10 +62,12 @@ def compute_feature_table(
         except InputError as exc:
             raise InputError(f"frame {f} ({frame.name}): {exc}") from exc
         names.append(frame.name)
+        labels.append(records[pos[f]].label or "")
         if progress is not None:
             progress(k + 1, len(wanted))
     X = np.vstack(rows) if rows else np.empty((0, len(fs.feature_names)))
     df = pd.DataFrame(X, columns=fs.feature_names)
+    df.insert(0, "label", labels)
     df.insert(0, "frame_name", names)
     df.insert(0, "frame", np.asarray(wanted, dtype=np.int64))
     return df
@@ -82,12 +89,12 @@ def read_feature_table(path: str | Path, names: Sequence[str] | None = None) -> 
             path=path,
         )
     try:
-        df = pd.read_csv(path, keep_default_na=False, dtype={"frame_name": str})
+        df = pd.read_csv(path, keep_default_na=False, dtype={"frame_name": str, "label": str})
     except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
         raise DataError(f"feature table {path}: not a readable CSV: {exc}", path=path) from exc
     if "frame" not in df.columns:
         raise DataError(f"feature table {path}: missing column 'frame'", path=path)
-    feat_cols = [c for c in df.columns if c not in ("frame", "frame_name")]
+    feat_cols = [c for c in df.columns if c not in ID_COLUMNS]
     if names is not None:
         missing = [n for n in names if n not in feat_cols]
         if missing:

@@ -207,15 +207,15 @@ class SelectionData:
     ) -> SelectionData:
         """Attach features from a DataFrame with a ``frame`` column plus one column per feature.
 
-        Every frame of this data must have a row; a ``frame_name`` column, when present, must
-        agree with the table's names (features of another flight are refused).
+        Every frame of this data must have a row; ``frame_name`` and ``label`` columns, when
+        present, must agree with the table's (features of another flight are refused).
         """
         if "frame" not in features.columns:
             raise DataError("feature table: missing column 'frame'")
         names = (
             list(names)
             if names is not None
-            else [c for c in features.columns if c not in ("frame", "frame_name")]
+            else [c for c in features.columns if c not in ("frame", "frame_name", "label")]
         )
         missing = [c for c in names if c not in features.columns]
         if missing:
@@ -233,8 +233,19 @@ class SelectionData:
             if bad.size:
                 i = int(bad[0])
                 raise DataError(
-                    f"feature table: frame {int(self.frames[i])} is {fn[i]!r} there but "
-                    f"{self.frame_names[i]!r} in the performance table (features of another flight?)"
+                    f"feature table: frame {int(self.frames[i])} is {str(fn[i])!r} there but "
+                    f"{str(self.frame_names[i])!r} in the performance table (features of another flight?)"
+                )
+        if "label" in rows.columns:
+            lab = rows["label"].fillna("").astype(str).to_numpy()
+            bad = np.flatnonzero((lab != self.labels) & (lab != "") & (self.labels != ""))
+            if bad.size:
+                i = int(bad[0])
+                raise DataError(
+                    f"feature table: {bad.size} frame(s) disagree on the label, e.g. frame "
+                    f"{int(self.frames[i])} is {str(lab[i])!r} there but {str(self.labels[i])!r} in the "
+                    "performance table (features of another flight, or of another version of "
+                    "it? make both tables again)"
                 )
         X = rows[names].to_numpy(dtype=np.float64)
         return replace(self, X=X, feature_names=tuple(names))
