@@ -94,6 +94,19 @@ def test_a_box_that_grows_too_large_is_replaced_by_a_smaller_centred_one():
     assert again.accepted and iou(again.box, res.box) > 0.8
 
 
+def test_a_box_reaching_the_border_is_replaced_by_a_smaller_centred_one_early():
+    img = textured((240, 320), seed=9, sigma=3.0)
+    t = KnnTracker(edge_margin=0.15)
+    t.start(img, (230, 60, 80, 80))  # 10 px from the right border: < 0.15 x 80
+    res = t.track(img)
+    assert res.accepted and res.recentred
+    x, y, w, h = res.box
+    assert (w, h) == (40, 40) and abs(x + w / 2 - 270) <= 3 and abs(y + h / 2 - 100) <= 3
+    calm = KnnTracker(edge_margin=0.15)
+    calm.start(img, (120, 60, 80, 80))  # far from every border
+    assert not calm.track(img).recentred
+
+
 def test_tracking_a_synthetic_descent_with_the_matching_study():
     descent = small_descent(0, 8)
     run = run_tracker(descent, KnnTracker(), rng=np.random.default_rng(1))

@@ -15,7 +15,9 @@ box come from integral images in one vectorised step.
 Tracking: candidate boxes around the previous one (shifts on a grid, a few scales, then a finer
 pass around the best) are classified; the nearest accepted one is the new box. When the box
 grows past ``max_box_fraction`` of the image, it is replaced by a smaller box at its centre
-(``shrink`` times the size) and the neurons relearn it, as the paper does near the ground.
+(``shrink`` times the size) and the neurons relearn it, as the paper does near the ground. The
+same happens when the box comes within ``edge_margin`` of its size to the image border (an
+extension: the next, larger box would leave the image, where it cannot be scored).
 """
 
 from __future__ import annotations
@@ -155,6 +157,7 @@ class KnnTracker(Algorithm):
         max_box_fraction: float = 0.5,
         shrink: float = 0.5,
         min_box: int = 16,
+        edge_margin: float = 0.15,
     ) -> None:
         self.n_neurons = n_neurons
         self.vector_bytes = vector_bytes
@@ -166,6 +169,7 @@ class KnnTracker(Algorithm):
         self.max_box_fraction = max_box_fraction
         self.shrink = shrink
         self.min_box = min_box
+        self.edge_margin = edge_margin
 
     def _grid(self) -> int:
         g = math.isqrt(max(int(self.vector_bytes) // 2, 0))
@@ -265,7 +269,12 @@ class KnnTracker(Algorithm):
         self._box = best
         recentred = False
         limit = self.max_box_fraction * min(gray.shape)
-        if max(best[2], best[3]) > limit:
+        x, y, w, h = best
+        # Near the border the next frame's (larger) box would leave the image, where no
+        # candidate can be scored: re-centre early, as for a box that grew too large.
+        gap = min(x, y, gray.shape[1] - x - w, gray.shape[0] - y - h)
+        near_edge = gap < self.edge_margin * max(w, h) and min(w, h) * self.shrink >= self.min_box
+        if max(w, h) > limit or near_edge:
             x, y, w, h = best
             nw, nh = (
                 max(self.min_box, round(w * self.shrink)),
