@@ -16,8 +16,8 @@ is the whole 288x360 frame, exactly what the reference chain matches (a real fra
   400x400 window edges, timed interleaved with each pipeline in the same run.
 
 Times are medians over ``--reps`` calls after warm-up (fewer for calls slower than 20 ms, so
-that the run stays near a minute). A pipeline and the chain are timed in alternating blocks;
-its ratio is the median of the per-block ratios. OpenCV runs on ``--threads`` threads
+that the run stays near a minute). A pipeline and the chain are called alternately; its ratio
+is the median over pairs of adjacent calls of pipeline time / chain time. OpenCV runs on ``--threads`` threads
 (default 1, so that the numbers depend less on what else the machine is doing). The FPGA-simulation edge
 extractor (``mlp-fpga``, an iverilog run per image) is only timed with ``--fpga``.
 """
@@ -75,23 +75,31 @@ def median_ms(fn: Callable[[], object], reps: int, warmup: int = 2) -> float:
 
 
 def interleaved(
-    fn: Callable[[], object], ref_fn: Callable[[], object], reps: int, blocks: int = 7
+    fn: Callable[[], object], ref_fn: Callable[[], object], reps: int
 ) -> tuple[float, float, float]:
-    """Medians of ``fn`` and ``ref_fn`` timed in alternating blocks, and the median of the
-    per-block ratios (a slow spell of a shared machine then hits both sides of a ratio)."""
+    """Medians of ``fn`` and ``ref_fn`` called alternately, and the median of the ratios of
+    adjacent calls (a slow spell of a shared machine then hits both sides of a ratio)."""
+    for _ in range(2):
+        fn(), ref_fn()
+    t0 = time.perf_counter()
+    fn()
+    reps = max(5, min(reps, int(SLOW_BUDGET_S / max(time.perf_counter() - t0, 1e-9))))
     a, b = [], []
-    per = max(3, reps // blocks)
-    fn(), ref_fn()
-    for _ in range(blocks):
-        a.append(median_ms(fn, per, warmup=1))
-        b.append(median_ms(ref_fn, per, warmup=1))
+    for _ in range(reps):
+        t0 = time.perf_counter()
+        fn()
+        t1 = time.perf_counter()
+        ref_fn()
+        t2 = time.perf_counter()
+        a.append(t1 - t0)
+        b.append(t2 - t1)
     ratios = [x / y for x, y in zip(a, b, strict=True)]
-    return statistics.median(a), statistics.median(b), statistics.median(ratios)
+    return statistics.median(a) * 1e3, statistics.median(b) * 1e3, statistics.median(ratios)
 
 
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--reps", type=int, default=40)
+    ap.add_argument("--reps", type=int, default=60)
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--fpga", action="store_true", help="also time the mlp-fpga simulation")
     args = ap.parse_args(argv)
