@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import dataclasses
 import math
 
 import cv2
@@ -277,3 +278,16 @@ def test_reusing_the_previous_detection_changes_nothing(ground, name):
     np.testing.assert_array_equal(
         unchained.position, registries().vo.create(name).estimate(a, c).position
     )
+
+
+@pytest.mark.parametrize("name", ["orb", "sift", "klt"])
+def test_scale_far_from_the_altitude_priors_is_refused(ground, name):
+    prev, cur = render(ground, 0, 0, 30.0), render(ground, 3.0, 1.0, 30.0, index=1, alt=54.0)
+    vo = registries().vo.create(name)
+    assert vo.estimate(prev, cur).valid  # true scale 60/54 agrees with the priors
+    # The same pixels with an altitude prior claiming the camera doubled its height.
+    lying = Frame(dataclasses.replace(cur.record, altitude=120.0), cur.image)
+    m = vo.estimate(prev, lying)
+    assert not m.valid and "implausible scale" in m.reason
+    with pytest.raises(ConfigError, match="max_scale_change"):
+        registries().vo.create(name, max_scale_change=1.0).estimate(prev, cur)

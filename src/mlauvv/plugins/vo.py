@@ -175,7 +175,9 @@ class FeatureVO(Algorithm):
     Common parameters: ``model`` (see :data:`MOTION_MODELS`), ``ransac_px`` (inlier
     threshold), ``min_inliers``, ``max_side`` (pairs are processed at most this many pixels
     on their long side, for speed), ``min_contrast`` (gray std below which a frame is
-    "blank"), ``sigma_floor_px`` and ``scale_sigma`` (covariance model, see ``estimate``).
+    "blank"), ``sigma_floor_px`` and ``scale_sigma`` (covariance model, see ``estimate``),
+    ``max_scale_change`` (a fit whose image scale differs from the altitude priors' ratio by
+    more than this factor is refused as a false match).
     """
 
     def _check_common(self) -> None:
@@ -184,6 +186,10 @@ class FeatureVO(Algorithm):
         if not (self.ransac_px > 0 and self.min_inliers >= 4 and self.max_side >= 32):
             raise ConfigError(
                 f"vo {self.name!r}: need ransac_px > 0, min_inliers >= 4, max_side >= 32"
+            )
+        if not self.max_scale_change > 1:
+            raise ConfigError(
+                f"vo {self.name!r}: max_scale_change must be > 1, got {self.max_scale_change}"
             )
 
     def _correspondences(
@@ -257,6 +263,18 @@ class FeatureVO(Algorithm):
             return invalid(
                 f"too few RANSAC inliers ({n_in} < {self.min_inliers})", n_matches=n, **info
             )
+        if not fit.extras.get("metric"):
+            # Content scale between the frames is the altitude ratio; far from it, RANSAC
+            # has fitted matches between unrelated views (seen on Seneca: scale 0.01, 5 km).
+            expected = prev.altitude / cur.altitude
+            if not 1 / self.max_scale_change <= fit.scale / expected <= self.max_scale_change:
+                return invalid(
+                    f"implausible scale {fit.scale:.3g} between frames {prev.index}->{cur.index}"
+                    f" (altitude priors give {expected:.3g}, max change x{self.max_scale_change:g})",
+                    n_matches=n,
+                    n_inliers=n_in,
+                    **info,
+                )
         heading = prev.heading if prev.heading is not None else 0.0
         gsd = 1.0 if fit.extras.get("metric") else prev.gsd
         de, dn = image_to_ground(fit.cam_px[0], fit.cam_px[1], heading, gsd)
@@ -352,6 +370,7 @@ class OrbVO(_DescriptorVO):
         min_contrast: float = 2.0,
         sigma_floor_px: float = 1.0,
         scale_sigma: float = 0.05,
+        max_scale_change: float = 1.5,
     ) -> None:
         self.model = model
         self.n_features = n_features
@@ -362,6 +381,7 @@ class OrbVO(_DescriptorVO):
         self.min_contrast = min_contrast
         self.sigma_floor_px = sigma_floor_px
         self.scale_sigma = scale_sigma
+        self.max_scale_change = max_scale_change
 
     def _detector(self):
         return cv2.ORB_create(nfeatures=int(self.n_features), fastThreshold=10)
@@ -391,6 +411,7 @@ class SiftVO(OrbVO):
         min_contrast: float = 2.0,
         sigma_floor_px: float = 1.0,
         scale_sigma: float = 0.05,
+        max_scale_change: float = 1.5,
     ) -> None:
         super().__init__(
             model=model,
@@ -402,6 +423,7 @@ class SiftVO(OrbVO):
             min_contrast=min_contrast,
             sigma_floor_px=sigma_floor_px,
             scale_sigma=scale_sigma,
+            max_scale_change=max_scale_change,
         )
         self.contrast_threshold = contrast_threshold
 
@@ -442,6 +464,7 @@ class KltVO(FeatureVO):
         min_contrast: float = 2.0,
         sigma_floor_px: float = 1.0,
         scale_sigma: float = 0.05,
+        max_scale_change: float = 1.5,
     ) -> None:
         self.model = model
         self.n_features = n_features
@@ -457,6 +480,7 @@ class KltVO(FeatureVO):
         self.min_contrast = min_contrast
         self.sigma_floor_px = sigma_floor_px
         self.scale_sigma = scale_sigma
+        self.max_scale_change = max_scale_change
 
     def _correspondences(self, g0, g1, rot_hint_deg=None):
         fast = cv2.FastFeatureDetector_create(
