@@ -144,6 +144,14 @@ def test_bad_options_are_one_line_errors_with_exit_code_2(capsys, folder, args, 
     assert re.search(message, " ".join(err.split())), err
 
 
+def test_an_unreachable_scheduler_is_a_clear_error(capsys, folder, monkeypatch):
+    pytest.importorskip("dask.distributed")
+    monkeypatch.setattr("mlauvv.framework.evaluate.DASK_CONNECT_TIMEOUT_S", 0.5)
+    code, stdout, err = evaluate(capsys, folder, "-p", PIPES[0], "--scheduler", "tcp://127.0.0.1:9")
+    assert code == 2 and "cannot reach the Dask scheduler 'tcp://127.0.0.1:9'" in err
+    assert "mean err" not in stdout
+
+
 def test_a_missing_flight_folder_is_a_clear_error(capsys, tmp_path):
     code, _, err = evaluate(capsys, tmp_path / "nowhere")
     assert code == 2 and "nowhere" in err

@@ -34,6 +34,8 @@ from mlauvv.framework.types import Flight, FrameRecord
 
 DEFAULT_PRIOR_OFFSET_M = 20.0
 DASK_MIN_BATCH = 8
+DASK_CONNECT_TIMEOUT_S = 30.0
+"""How long to try reaching a ``--scheduler`` address before giving up."""
 """Frames per Dask task at least: ~9 pipelines x a few ms a frame dwarfs ~2 ms task overhead."""
 
 Progress = Callable[[int, int], None]
@@ -254,7 +256,7 @@ def _run_dask(scheduler, job, batches, progress, total) -> list[dict[str, Any]]:
         ) from exc
     own = not isinstance(scheduler, Client)
     try:
-        client = Client(scheduler, timeout=30) if own else scheduler
+        client = Client(scheduler, timeout=DASK_CONNECT_TIMEOUT_S) if own else scheduler
     except (OSError, TimeoutError) as exc:
         raise ConfigError(f"cannot reach the Dask scheduler {scheduler!r}: {exc}") from exc
     try:
