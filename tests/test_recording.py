@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 
@@ -15,7 +16,7 @@ from mcap_protobuf.decoder import DecoderFactory
 from mlauvv.errors import DataError, RecordingError
 from mlauvv.framework import topics as T
 from mlauvv.framework.latlon import utm_to_latlon
-from mlauvv.framework.navigator import NavigatorConfig
+from mlauvv.framework.navigator import Choice, Fault, NavigatorConfig
 from mlauvv.framework.recording import (
     RecordingWarning,
     RunWriter,
@@ -229,13 +230,31 @@ def test_non_finite_numbers_round_trip():
     _same_measurement(inv, decode_measurement(encode_measurement(inv, 0, 0)))
 
 
+def test_selector_decision_and_faults_round_trip(flown, tmp_path):
+    _, steps = flown
+    choice = Choice("gauss+canny+ncc", np.array([1.5, math.nan]), ("edges", "texture"),
+                    {"gauss+canny+ncc": 0.7, "none+sobel+ncc": 0.3}, 1.25)  # fmt: skip
+    fault = Fault(steps[1].frame, "vo", "orb", "RuntimeError: boom")
+    mod = [steps[0], dataclasses.replace(steps[1], choice=choice, faults=[fault])]
+    path = tmp_path / "sel.mcap"
+    with RunWriter(path, metadata={"seed": 3}) as w:
+        for i, s in enumerate(mod):
+            w.write_step(i, None, s)
+    run = read_run(path)
+    got = run.choices[1]
+    assert got.pipeline == choice.pipeline and got.feature_names == choice.feature_names
+    np.testing.assert_array_equal(got.features, choice.features)
+    assert got.probabilities == choice.probabilities and got.runtime_ms == 1.25
+    assert run.choices[0].features is None
+    assert run.faults == [fault]
+    assert list(run.steps())[1].faults == [fault]
+
+
 def test_writer_refuses_out_of_order_steps_and_negative_time(flown, tmp_path):
     _, steps = flown
     with RunWriter(tmp_path / "w.mcap", metadata={}) as w:
         with pytest.raises(RecordingError, match="out of order"):
             w.write_step(1, None, steps[1])
-        import dataclasses
-
         with pytest.raises(RecordingError, match="timestamp -1"):
             w.write_step(0, None, dataclasses.replace(steps[0], timestamp=-1.0))
     with pytest.raises(RecordingError, match="outside"):
