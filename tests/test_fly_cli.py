@@ -79,3 +79,17 @@ def test_make_chooser_defaults_to_a_fixed_pipeline():
     assert isinstance(chooser, FixedChooser) and chooser.pipeline.count("+") == 2
     with pytest.raises(ConfigError):
         make_chooser("not-a-file-nor-a-pipeline")
+
+
+def test_vo_parameters_reach_the_plugin_and_bad_ones_are_named(capsys):
+    from mlauvv.cli.fly_cmd import parse_params
+
+    assert parse_params(["min_inliers=8", "ratio=0.7", "model=homography"], "--vo-param") == {
+        "min_inliers": 8,
+        "ratio": 0.7,
+        "model": "homography",
+    }
+    assert main(["fly", "synthetic:1:small:3", "--vo-param", "no_such_param=1"]) == 2
+    assert "no_such_param" in capsys.readouterr().err
+    assert main(["fly", "synthetic:1:small:3", "--vo-param", "oops"]) == 2
+    assert "NAME=VALUE" in capsys.readouterr().err

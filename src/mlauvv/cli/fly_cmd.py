@@ -56,6 +56,27 @@ def make_chooser(selector: str | None, table: Path | None = None) -> Any:
     return SelectorChooser.from_model(load_model(path, regs=regs), regs=regs)
 
 
+def parse_params(items: list[str] | None, option: str) -> dict[str, Any]:
+    """``NAME=VALUE`` items -> a dict; values become int, float, bool or stay strings."""
+    out: dict[str, Any] = {}
+    for item in items or []:
+        key, sep, text = item.partition("=")
+        if not sep or not key.strip():
+            raise ConfigError(f"{option} {item!r}: expected NAME=VALUE, e.g. min_inliers=8")
+        value: Any = text.strip()
+        if value.lower() in ("true", "false"):
+            value = value.lower() == "true"
+        else:
+            for conv in (int, float):
+                try:
+                    value = conv(text)
+                    break
+                except ValueError:
+                    continue
+        out[key.strip()] = value
+    return out
+
+
 def describe_chooser(chooser: Any) -> dict[str, Any]:
     """What picked the pipelines, for the run's metadata."""
     if isinstance(chooser, FixedChooser):
@@ -163,6 +184,9 @@ def fly(
     q: float = typer.Option(2.57, help="Tsallis q of the NExt-PF likelihood, in [0, 3)."),
     particles: int = typer.Option(1000, help="Number of particles."),
     vo: str = typer.Option("orb", help="Visual odometry estimator (registry 'vo')."),
+    vo_param: list[str] = typer.Option(
+        None, "--vo-param", help="VO parameter NAME=VALUE (repeatable), e.g. min_inliers=8."
+    ),
     fuser: str = typer.Option("nextpf", help="Fuser (registry 'fusers')."),
     seed: int = typer.Option(0, help="Seed of the filter's random numbers."),
     window_m: float = typer.Option(None, help="Search window side (m); default: the pipeline's."),
@@ -181,6 +205,7 @@ def fly(
     chooser = make_chooser(selector, table)
     config = FlyConfig(
         vo=vo,
+        vo_params=parse_params(vo_param, "--vo-param"),
         fuser=fuser,
         q=q,
         particles=particles,

@@ -236,6 +236,7 @@ class FlyConfig:
     """What ``mlauvv fly`` runs: the plugins, the filter's parameters and the seed."""
 
     vo: str = "orb"
+    vo_params: dict[str, Any] = field(default_factory=dict)
     fuser: str = "nextpf"
     q: float = 2.57
     particles: int = 1000
@@ -290,7 +291,7 @@ def make_navigator(chooser: Any, config: FlyConfig) -> Navigator:
     regs = registries()
     return Navigator(
         chooser=chooser,
-        vo=regs.vo.create(config.vo),
+        vo=regs.vo.create(config.vo, **config.vo_params),
         fuser=regs.fusers.create(config.fuser, **config.fuser_params()),
         config=config.navigator,
         regs=regs,
