@@ -97,7 +97,7 @@ def test_a_box_that_grows_too_large_is_replaced_by_a_smaller_centred_one():
 def test_a_box_reaching_the_border_is_replaced_by_a_smaller_centred_one_early():
     img = textured((240, 320), seed=9, sigma=3.0)
     t = KnnTracker(edge_margin=0.15)
-    t.start(img, (230, 60, 80, 80))  # 10 px from the right border: < 0.15 x 80
+    t.start(img, (230, 60, 80, 80))  # 10 px from the right border: < 0.15 x 80 px
     res = t.track(img)
     assert res.accepted and res.recentred
     x, y, w, h = res.box

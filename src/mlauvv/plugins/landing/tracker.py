@@ -16,8 +16,9 @@ Tracking: candidate boxes around the previous one (shifts on a grid, a few scale
 pass around the best) are classified; the nearest accepted one is the new box. When the box
 grows past ``max_box_fraction`` of the image, it is replaced by a smaller box at its centre
 (``shrink`` times the size) and the neurons relearn it, as the paper does near the ground. The
-same happens when the box comes within ``edge_margin`` of its size to the image border (an
-extension: the next, larger box would leave the image, where it cannot be scored).
+same happens when the next box, predicted from the last frame's motion and growth, would come
+within ``edge_margin`` of its size to the image border (an extension: a box leaving the image
+cannot be scored).
 """
 
 from __future__ import annotations
@@ -157,7 +158,7 @@ class KnnTracker(Algorithm):
         max_box_fraction: float = 0.5,
         shrink: float = 0.5,
         min_box: int = 16,
-        edge_margin: float = 0.15,
+        edge_margin: float = 0.05,
     ) -> None:
         self.n_neurons = n_neurons
         self.vector_bytes = vector_bytes
@@ -203,6 +204,7 @@ class KnnTracker(Algorithm):
         g = self._grid()
         self.neurons_ = KnnNeurons(self.n_neurons, self.vector_bytes, self.norm)
         self._box = box
+        self._last_full = None
         self._learn_around(BoxFeatures(gray, g), box)
         return TrackResult(box, True, 0, self.threshold_units(), learned=True)
 
@@ -265,22 +267,24 @@ class KnnTracker(Algorithm):
         if dist > self.learn_fraction * thr:
             self.neurons_.learn(feats.vectors(np.array([best]))[0], view)
             learned = True
-        best = clip_box(scaled_box(best, 1.0 / view), gray.shape)
-        self._box = best
+        # The box the matched view stands for; it may reach past the border, so it is clipped
+        # only after the re-centring test (clipping first would shift the centre).
+        full = scaled_box(best, 1.0 / view)
+        self._box = clip_box(full, gray.shape)
         recentred = False
         limit = self.max_box_fraction * min(gray.shape)
-        x, y, w, h = best
-        # Near the border the next frame's (larger) box would leave the image, where no
-        # candidate can be scored: re-centre early, as for a box that grew too large.
-        gap = min(x, y, gray.shape[1] - x - w, gray.shape[0] - y - h)
-        near_edge = gap < self.edge_margin * max(w, h) and min(w, h) * self.shrink >= self.min_box
-        if max(w, h) > limit or near_edge:
-            x, y, w, h = best
-            nw, nh = (
-                max(self.min_box, round(w * self.shrink)),
-                max(self.min_box, round(h * self.shrink)),
-            )
-            self._box = (x + (w - nw) // 2, y + (h - nh) // 2, nw, nh)
+        # If the next frame's box (this one moved and grown as since the last frame) would
+        # reach the border, no candidate there could be scored: re-centre early, as for a box
+        # that grew too large.
+        gap = _predicted_gap(full, self._last_full, gray.shape)
+        near_edge = gap < self.edge_margin * max(full[2], full[3])
+        near_edge &= min(full[2], full[3]) * self.shrink >= self.min_box
+        self._last_full = full
+        if max(full[2], full[3]) > limit or near_edge:
+            small = scaled_box(full, self.shrink)
+            small = (small[0], small[1], max(self.min_box, small[2]), max(self.min_box, small[3]))
+            self._box = clip_box(small, gray.shape)
+            self._last_full = None
             self.neurons_.clear()
             self._learn_around(feats, self._box)
             recentred = learned = True
@@ -319,6 +323,18 @@ class KnnTracker(Algorithm):
             raise InputError("tracker.classify: every box must lie inside the image")
         d, _ = self.neurons_.nearest(BoxFeatures(gray, self._grid()).vectors(boxes))
         return d, d <= self.threshold_units()
+
+
+def _predicted_gap(box, last, shape: tuple[int, int]) -> float:
+    """Pixels between the border and ``box`` moved and grown once more as since ``last``
+    (negative: it would leave the image); without ``last``, the gap of ``box`` itself."""
+    x, y, w, h = box
+    cx, cy = x + w / 2, y + h / 2
+    if last is not None and last[2] > 0:
+        g = w / last[2]
+        cx, cy = cx + (cx - last[0] - last[2] / 2), cy + (cy - last[1] - last[3] / 2)
+        w, h = w * g, h * g
+    return min(cx - w / 2, cy - h / 2, shape[1] - cx - w / 2, shape[0] - cy - h / 2)
 
 
 def scaled_box(box, s: float) -> Box:
