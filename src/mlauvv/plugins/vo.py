@@ -322,16 +322,29 @@ def _ratio_matches(d0, d1, norm: int, ratio: float) -> list[tuple[int, int]]:
 
 
 class _DescriptorVO(FeatureVO):
-    def _detector(self):
+    def _detector(self, n_features: int):
         raise NotImplementedError
 
     norm = cv2.NORM_L2
 
+    def _n_features(self, shape: tuple[int, ...]) -> int:
+        """``n_features``, or with None a constant density: 500 per 288x360 frame (0.1 MP),
+        up to 3,000. Matching costs the square of it; 500 keeps ORB VO near 5 ms there."""
+        if self.n_features is not None:
+            if int(self.n_features) != self.n_features or self.n_features < 8:
+                raise ConfigError(
+                    f"vo {self.name!r}: n_features must be an integer >= 8 or None, "
+                    f"got {self.n_features!r}"
+                )
+            return int(self.n_features)
+        return int(min(3000, max(500, round(500 * shape[0] * shape[1] / (288 * 360)))))
+
     def _correspondences(self, g0, g1, rot_hint_deg=None):
         if not 0 < self.ratio < 1:
             raise ConfigError(f"vo {self.name!r}: ratio must be in (0, 1), got {self.ratio}")
-        det = self._detector()
-        key = (type(self).__name__, self.n_features, getattr(self, "contrast_threshold", None))
+        n_features = self._n_features(g0.shape)
+        det = self._detector(n_features)
+        key = (type(self).__name__, n_features, getattr(self, "contrast_threshold", None))
         last = getattr(self, "last_detection_", None)
         # Flying, this pair's prev is the last pair's cur: reuse its keypoints (about half of
         # ORB's cost). A pixel-by-pixel comparison makes the reuse safe for any caller.
@@ -362,7 +375,7 @@ class OrbVO(_DescriptorVO):
         self,
         *,
         model: str = "affine",
-        n_features: int = 1500,
+        n_features: int | None = None,
         ratio: float = 0.8,
         ransac_px: float = 3.0,
         min_inliers: int = 12,
@@ -383,8 +396,8 @@ class OrbVO(_DescriptorVO):
         self.scale_sigma = scale_sigma
         self.max_scale_change = max_scale_change
 
-    def _detector(self):
-        return cv2.ORB_create(nfeatures=int(self.n_features), fastThreshold=10)
+    def _detector(self, n_features: int):
+        return cv2.ORB_create(nfeatures=n_features, fastThreshold=10)
 
 
 class SiftVO(OrbVO):
@@ -402,7 +415,7 @@ class SiftVO(OrbVO):
         self,
         *,
         model: str = "affine",
-        n_features: int = 1500,
+        n_features: int | None = None,
         contrast_threshold: float = 0.01,
         ratio: float = 0.8,
         ransac_px: float = 3.0,
@@ -427,13 +440,13 @@ class SiftVO(OrbVO):
         )
         self.contrast_threshold = contrast_threshold
 
-    def _detector(self):
+    def _detector(self, n_features: int):
         if not self.contrast_threshold > 0:
             raise ConfigError(
                 f"vo {self.name!r}: contrast_threshold must be > 0, got {self.contrast_threshold}"
             )
         return cv2.SIFT_create(
-            nfeatures=int(self.n_features), contrastThreshold=float(self.contrast_threshold)
+            nfeatures=n_features, contrastThreshold=float(self.contrast_threshold)
         )
 
 
