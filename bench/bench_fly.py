@@ -88,7 +88,10 @@ def speed(args) -> None:
 
 
 def memory(args) -> None:
-    flight = render_flight(seed=args.seed, preset="lawnmower", n_frames=args.memory)
+    # 0.15 s between frames (20 Hz) so that 10,000 frames fit on the lawnmower path.
+    flight = render_flight(
+        seed=args.seed, preset="lawnmower", n_frames=args.memory, frame_interval=0.15
+    )
     nav = make_nav(args.pipelines.split(",")[0], args.vo.split(",")[0], args.particles)
     log = FlightLog()
     print(f"{args.memory} frames streamed from the synthetic renderer (lawnmower preset)")
