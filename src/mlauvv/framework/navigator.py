@@ -201,12 +201,14 @@ class NavigatorConfig:
     init_sigma_m: float = 5.0
     """Standard deviation of the initial position prior around the last known fix (paper: N(0, 5))."""
     keep_images: bool = False
-    coast_frames: int = 5
+    coast_frames: int = 60
     """When VO fails, predict for at most this many frames with the last valid displacement,
     turned with the heading prior and scaled by the frame interval (constant velocity in the
     body frame); its covariance grows with every coasted frame."""
-    coast_sigma_m: float = 1.0
-    """Standard deviation (m per axis) added per coasted frame, compounding."""
+    coast_sigma_mps: float = 0.5
+    """Velocity uncertainty (m/s per axis) while coasting: the k-th coasted frame adds
+    ``k (coast_sigma_mps dt)^2`` to the displacement's variance, so that the summed variance
+    grows like a velocity error, linearly in the time since VO was last valid."""
     gate_chi2: float | None = CHI2_2DOF_999
     """Innovation gate on the fixes (see :func:`innovation_gate`); None turns it off."""
     relocalize_after: int | None = 10
@@ -223,8 +225,8 @@ class NavigatorConfig:
             raise ConfigError("navigator: init_sigma_m must be positive")
         if int(self.coast_frames) != self.coast_frames or self.coast_frames < 0:
             raise ConfigError("navigator: coast_frames must be an integer >= 0")
-        if not np.isfinite(self.coast_sigma_m) or self.coast_sigma_m < 0:
-            raise ConfigError("navigator: coast_sigma_m must be >= 0")
+        if not np.isfinite(self.coast_sigma_mps) or self.coast_sigma_mps < 0:
+            raise ConfigError("navigator: coast_sigma_mps must be >= 0")
         if self.gate_chi2 is not None and not (np.isfinite(self.gate_chi2) and self.gate_chi2 > 0):
             raise ConfigError(
                 f"navigator: gate_chi2 must be positive or None, got {self.gate_chi2}"
@@ -378,7 +380,8 @@ class Navigator:
         why: str,
     ) -> Measurement:
         """The last valid displacement, turned by the heading change since it and scaled by
-        the frame interval, less certain with every coasted frame ``k``."""
+        the frame interval, less certain with every coasted frame ``k`` (see
+        :attr:`NavigatorConfig.coast_sigma_mps`)."""
         meas, heading, last_dt = last
         d = meas.position.copy()
         turn = 0.0
@@ -390,10 +393,11 @@ class Navigator:
         if np.isfinite(dt) and np.isfinite(last_dt) and dt > 0 and last_dt > 0:
             d = d * (dt / last_dt)
         base = meas.covariance if meas.covariance is not None else np.zeros((2, 2))
-        grow = (k * self.config.coast_sigma_m) ** 2 + (0.1 * np.linalg.norm(d)) ** 2
+        step = dt if np.isfinite(dt) and dt > 0 else 1.0
+        grow = k * (self.config.coast_sigma_mps * step) ** 2
         return Measurement(
             position=d,
-            covariance=base * (1 + k) + np.eye(2) * grow,
+            covariance=base + np.eye(2) * grow,
             confidence=float("nan"),
             valid=True,
             reason=f"coasting {k}: last valid displacement turned {np.rad2deg(turn):+.1f} deg "
