@@ -96,3 +96,5 @@ def demo(
         console.print(f"demo finished in {time.perf_counter() - start:.0f} s")
         if out is not None:
             console.print(f"tables, model, run log and plot in {workdir}")
+        else:
+            console.print("[dim]the files above are removed now; pass --out DIR to keep them[/]")
