@@ -11,150 +11,41 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Iterable, Iterator
-from dataclasses import dataclass, field
-from typing import Any, Protocol
+from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from mlauvv.errors import ConfigError, DataError
+from mlauvv.framework.choosers import Choice, FixedChooser, PipelineChooser, SelectorChooser
+from mlauvv.framework.gating import (
+    CHI2_2DOF_999,
+    GATE_PREFIX,
+    RELOCALIZE_PREFIX,
+    fuse_fix,
+    innovation_gate,
+    ungate,
+)
 from mlauvv.framework.pipeline import Pipeline
 from mlauvv.framework.registry import Registries, registries
 from mlauvv.framework.types import Flight, Frame, Measurement, ReferenceMap
 
-
-@dataclass(frozen=True)
-class Choice:
-    """A selector's decision for one frame."""
-
-    pipeline: str
-    features: np.ndarray | None = None
-    feature_names: tuple[str, ...] = ()
-    probabilities: dict[str, float] = field(default_factory=dict)
-    runtime_ms: float = 0.0
-
-
-class PipelineChooser(Protocol):
-    """Picks a pipeline for a frame (a trained selector, or a fixed pipeline)."""
-
-    def choose(self, frame: Frame) -> Choice: ...
-
-    @property
-    def candidates(self) -> list[str]: ...
-
-
-class FixedChooser:
-    """Always the same pipeline; computes no features."""
-
-    def __init__(self, pipeline: str):
-        self.pipeline = pipeline
-
-    @property
-    def candidates(self) -> list[str]:
-        return [self.pipeline]
-
-    def choose(self, frame: Frame) -> Choice:
-        return Choice(self.pipeline)
-
-
-class SelectorChooser:
-    """A fitted selector over feature vectors and its feature extractor.
-
-    ``selector`` is a scikit-learn classifier whose classes are pipeline names;
-    ``features`` has ``extract(gray) -> (d,)`` and ``feature_names``. :meth:`from_model` builds
-    one from a loaded model file (:func:`mlauvv.selectors.persistence.load_model`).
-    """
-
-    def __init__(self, selector: Any, features: Any, candidates: list[str] | None = None):
-        self.selector = selector
-        self.features = features
-        self._candidates = candidates
-
-    @classmethod
-    def from_model(cls, model: Any, *, regs: Registries | None = None) -> SelectorChooser:
-        from mlauvv.plugins.features import make_features
-
-        return cls(
-            model.selector, make_features(model.feature_spec, regs=regs), list(model.pipelines)
-        )
-
-    @property
-    def candidates(self) -> list[str]:
-        if self._candidates is not None:
-            return list(self._candidates)
-        return [str(c) for c in self.selector.classes_]
-
-    def choose(self, frame: Frame) -> Choice:
-        t0 = time.perf_counter()
-        x = np.asarray(self.features.extract(frame.gray), dtype=float)
-        proba_fn = getattr(self.selector, "predict_proba", None)
-        if proba_fn is not None:
-            p = np.asarray(proba_fn(x[None, :]))[0]
-            classes = [str(c) for c in self.selector.classes_]
-            pick = classes[int(np.argmax(p))]
-            probs = {c: float(v) for c, v in zip(classes, p, strict=True)}
-        else:
-            pick, probs = str(self.selector.predict(x[None, :])[0]), {}
-        return Choice(
-            pick,
-            x,
-            tuple(getattr(self.features, "feature_names", ())),
-            probs,
-            (time.perf_counter() - t0) * 1e3,
-        )
-
-
-GATE_PREFIX = "gated: innovation"
-RELOCALIZE_PREFIX = "relocalisation"
-CHI2_2DOF_999 = 13.8155
-"""The 99.9 % point of the chi-square distribution with 2 degrees of freedom."""
-
-
-def innovation_gate(
-    fix: Measurement, mean: np.ndarray, covariance: np.ndarray, chi2: float | None
-) -> Measurement:
-    """``fix`` marked invalid when its squared Mahalanobis distance to the prediction
-    (``mean``, ``covariance`` of the belief, plus the fix's own covariance) exceeds ``chi2``.
-
-    The position is kept, so that a replay with another filter can re-gate it (:func:`ungate`).
-    False matches of template matching land tens of metres away with a confident peak; this is
-    the usual innovation gate of navigation filters, which the papers' NExt-PF leaves to its
-    heavy-tailed likelihood alone (``chi2=None`` reproduces that).
-    """
-    if chi2 is None or not fix.valid or fix.covariance is None:
-        return fix
-    if fix.reason.startswith(RELOCALIZE_PREFIX):
-        return fix
-    r = fix.position - np.asarray(mean, float)
-    try:
-        d2 = float(r @ np.linalg.solve(np.asarray(covariance, float) + fix.covariance, r))
-    except np.linalg.LinAlgError:
-        return fix
-    if d2 <= chi2:
-        return fix
-    return fix.with_(
-        valid=False,
-        reason=f"{GATE_PREFIX} d2 {d2:.1f} > {chi2:g}",
-        extras={**fix.extras, "gate_d2": d2},
-    )
-
-
-def fuse_fix(fuser: Any, fix: Measurement, rng: np.random.Generator, init_sigma_m: float) -> str:
-    """``fuser.update(fix)``, except that a relocalisation fix re-seeds the fuser around itself
-    (the filter was lost; its belief is worth nothing). Replay calls this too."""
-    if fix.valid and fix.reason.startswith(RELOCALIZE_PREFIX):
-        cov = np.eye(2) * init_sigma_m**2
-        if fix.covariance is not None:
-            cov = cov + fix.covariance
-        fuser.initialize(fix.position, cov, rng=rng)
-        return "relocalised"
-    return fuser.update(fix)
-
-
-def ungate(fix: Measurement) -> Measurement:
-    """The fix as it was before :func:`innovation_gate` rejected it (others unchanged)."""
-    if fix.valid or not fix.reason.startswith(GATE_PREFIX):
-        return fix
-    return fix.with_(valid=True, reason="")
+__all__ = [
+    "CHI2_2DOF_999",
+    "GATE_PREFIX",
+    "RELOCALIZE_PREFIX",
+    "Choice",
+    "Fault",
+    "FixedChooser",
+    "Navigator",
+    "NavigatorConfig",
+    "PipelineChooser",
+    "SelectorChooser",
+    "Step",
+    "fuse_fix",
+    "innovation_gate",
+    "ungate",
+]
 
 
 @dataclass(frozen=True)

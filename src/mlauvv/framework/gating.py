@@ -1,0 +1,66 @@
+"""What the filter is allowed to believe: the innovation gate and relocalisation fixes.
+
+Shared by the navigator and by replay (``flyrun.refuse_measurements``), so that both make the
+same calls on the fuser and the same seed reproduces the same estimates.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from mlauvv.framework.types import Measurement
+
+GATE_PREFIX = "gated: innovation"
+RELOCALIZE_PREFIX = "relocalisation"
+CHI2_2DOF_999 = 13.8155
+"""The 99.9 % point of the chi-square distribution with 2 degrees of freedom."""
+
+
+def innovation_gate(
+    fix: Measurement, mean: np.ndarray, covariance: np.ndarray, chi2: float | None
+) -> Measurement:
+    """``fix`` marked invalid when its squared Mahalanobis distance to the prediction
+    (``mean``, ``covariance`` of the belief, plus the fix's own covariance) exceeds ``chi2``.
+
+    The position is kept, so that a replay with another filter can re-gate it (:func:`ungate`).
+    False matches of template matching land tens of metres away with a confident peak; this is
+    the usual innovation gate of navigation filters, which the papers' NExt-PF leaves to its
+    heavy-tailed likelihood alone (``chi2=None`` reproduces that).
+    """
+    if chi2 is None or not fix.valid or fix.covariance is None:
+        return fix
+    if fix.reason.startswith(RELOCALIZE_PREFIX):
+        return fix
+    r = fix.position - np.asarray(mean, float)
+    try:
+        d2 = float(r @ np.linalg.solve(np.asarray(covariance, float) + fix.covariance, r))
+    except np.linalg.LinAlgError:
+        return fix
+    if d2 <= chi2:
+        return fix
+    return fix.with_(
+        valid=False,
+        reason=f"{GATE_PREFIX} d2 {d2:.1f} > {chi2:g}",
+        extras={**fix.extras, "gate_d2": d2},
+    )
+
+
+def fuse_fix(fuser: Any, fix: Measurement, rng: np.random.Generator, init_sigma_m: float) -> str:
+    """``fuser.update(fix)``, except that a relocalisation fix re-seeds the fuser around itself
+    (the filter was lost; its belief is worth nothing). Replay calls this too."""
+    if fix.valid and fix.reason.startswith(RELOCALIZE_PREFIX):
+        cov = np.eye(2) * init_sigma_m**2
+        if fix.covariance is not None:
+            cov = cov + fix.covariance
+        fuser.initialize(fix.position, cov, rng=rng)
+        return "relocalised"
+    return fuser.update(fix)
+
+
+def ungate(fix: Measurement) -> Measurement:
+    """The fix as it was before :func:`innovation_gate` rejected it (others unchanged)."""
+    if fix.valid or not fix.reason.startswith(GATE_PREFIX):
+        return fix
+    return fix.with_(valid=True, reason="")
