@@ -57,6 +57,13 @@ def main(argv: list[str] | None = None) -> int:
     except MlauvvError as exc:
         err_console.print(f"[bold red]error:[/] {exc}", highlight=False, soft_wrap=True)
         return EXIT_ERROR
+    except OSError as exc:
+        # A path the OS refuses (a folder where a file should be, no permission, disk full):
+        # name the path, no traceback. Messages of mlauvv's own checks come as MlauvvError.
+        err_console.print(
+            f"[bold red]error:[/] {_os_error_line(exc)}", highlight=False, soft_wrap=True
+        )
+        return EXIT_ERROR
     except typer.Exit as exc:
         return exc.exit_code
     except typer.Abort:
@@ -71,6 +78,15 @@ def main(argv: list[str] | None = None) -> int:
             return exc.exit_code
         raise
     return 0
+
+
+def _os_error_line(exc: OSError) -> str:
+    what = exc.strerror or str(exc)
+    if exc.filename is None:
+        return what
+    if exc.filename2 is not None:
+        return f"{exc.filename} -> {exc.filename2}: {what}"
+    return f"{exc.filename}: {what}"
 
 
 def run() -> None:  # pragma: no cover - console-script shim

@@ -259,6 +259,10 @@ def _run_dask(scheduler, job, batches, progress, total) -> list[dict[str, Any]]:
         client = Client(scheduler, timeout=DASK_CONNECT_TIMEOUT_S) if own else scheduler
     except (OSError, TimeoutError) as exc:
         raise ConfigError(f"cannot reach the Dask scheduler {scheduler!r}: {exc}") from exc
+    except ValueError as exc:  # a malformed address: no port, unknown protocol
+        raise ConfigError(
+            f"bad Dask scheduler address {scheduler!r} (want tcp://HOST:PORT): {exc}"
+        ) from exc
     try:
         futures = client.map(run_batch, [job] * len(batches), batches, pure=False)
         sizes = {f.key: len(b) for f, b in zip(futures, batches, strict=True)}
