@@ -53,3 +53,108 @@ def test_malformed_dask_scheduler_address(capsys):
     assert "Traceback" not in err
     assert err.strip().splitlines()[-1].startswith("error:")
     assert "'foo'" in err
+
+
+# --- options that were accepted and then failed on every frame, or silently ---------------------
+
+FLY = "synthetic:1:small:3"
+
+
+@pytest.mark.parametrize(
+    ("options", "culprit"),
+    [
+        (["--vo-param", "min_inliers=abc"], "min_inliers"),
+        (["--vo-param", "min_inliers=2"], "min_inliers"),
+        (["--gate-chi2", "-1"], "--gate-chi2"),
+        (["--gate-chi2", "nan"], "--gate-chi2"),
+        (["--min-confidence", "nan"], "min_confidence"),
+        (["--plot", "trajectory.txt"], "trajectory.txt"),
+    ],
+)
+def test_fly_refuses_a_bad_option_instead_of_flying_with_it(capsys, tmp_path, options, culprit):
+    out = tmp_path / "run.mcap"
+    code, _, err = run(capsys, "fly", FLY, "--out", out, *options)
+    assert code == 2
+    one_error_line(err, culprit)
+    assert not out.exists()
+
+
+def test_a_flight_that_fails_part_way_leaves_no_complete_looking_run(capsys, tmp_path):
+    folder = tmp_path / "flight"
+    assert run(capsys, "flight", "render", "--out", folder, "--preset", "small", "-n", "6")[0] == 0
+    frames = sorted((folder / "frames").glob("*.png"))
+    frames[3].write_bytes(b"garbage")
+    out = tmp_path / "run.mcap"
+    code, _, err = run(capsys, "fly", folder, "--out", out)
+    assert code == 2
+    one_error_line(err, frames[3].name)
+    assert not out.exists()
+
+
+def test_sweep_q_checks_the_plot_suffix_first(capsys, tmp_path):
+    code, _, err = run(capsys, "sweep-q", tmp_path / "missing.mcap", "--plot", tmp_path / "q.txt")
+    assert code == 2
+    one_error_line(err, "q.txt")
+
+
+def test_select_eval_with_no_selector_is_an_error(capsys, tmp_path):
+    code, _, err = run(capsys, "select-eval", "--table", tmp_path / "t.csv", "--selectors", " , ")
+    assert code == 2
+    one_error_line(err, "--selectors")
+
+
+def test_a_number_parameter_given_text_is_a_config_error():
+    from mlauvv.errors import ConfigError
+    from mlauvv.framework.registry import registries
+
+    with pytest.raises(ConfigError, match="min_inliers"):
+        registries().vo.create("orb", min_inliers="8")
+    with pytest.raises(ConfigError, match="num_disparities"):
+        registries().landing.create("sgbm", num_disparities="x")
+    assert registries().vo.create("orb", min_inliers=8.0).min_inliers == 8.0
+
+
+def test_land_json_parameter_of_the_wrong_type_is_one_line(capsys):
+    code, _, err = run(
+        capsys,
+        "land",
+        "synthetic:seed=0,frames=2",
+        "--estimator",
+        "sgbm",
+        "--estimator-params",
+        '{"num_disparities": "x"}',
+        "-q",
+    )
+    assert code == 2
+    one_error_line(err, "num_disparities")
+
+
+def test_land_with_no_usable_pair_is_an_error_and_writes_nothing(capsys, tmp_path, data_dir):
+    """Seneca's frames are 24 m apart: no motion-stereo pair is left, which used to print an
+    empty table with exit code 0."""
+    src = data_dir / "seneca"
+    folder = tmp_path / "pairs"
+    (folder / "frames_900").mkdir(parents=True)
+    lines = (src / "frames_gps.csv").read_text().splitlines()[:4]
+    (folder / "frames_gps.csv").write_text("\n".join(lines) + "\n")
+    for line in lines[1:]:
+        name = line.split(",")[0]
+        (folder / "frames_900" / name).symlink_to(src / "frames_900" / name)
+    out = tmp_path / "land.mcap"
+    code, _, err = run(capsys, "land", folder, "--out", out, "-q")
+    assert code == 2
+    one_error_line(err, "no frame to land on")
+    assert not out.exists()
+
+
+def test_flight_import_does_not_write_into_a_read_only_folder(capsys, tmp_path):
+    data = tmp_path / "data"
+    data.mkdir()
+    data.chmod(0o555)
+    try:
+        code, _, err = run(capsys, "flight", "import", data)
+    finally:
+        data.chmod(0o755)
+    assert code == 2
+    one_error_line(err, "read-only")
+    assert list(data.iterdir()) == []

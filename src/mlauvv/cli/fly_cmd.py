@@ -13,7 +13,13 @@ from rich.table import Table
 from mlauvv.cli import app, console
 from mlauvv.errors import ConfigError
 from mlauvv.framework.flightsource import parse_flight_source
-from mlauvv.framework.flyrun import FlyConfig, FlyResult, plot_trajectory, run_fly
+from mlauvv.framework.flyrun import (
+    FlyConfig,
+    FlyResult,
+    check_plot_path,
+    plot_trajectory,
+    run_fly,
+)
 from mlauvv.framework.navigator import (
     CHI2_2DOF_999,
     FixedChooser,
@@ -200,6 +206,10 @@ def fly(
     plot: Path = typer.Option(None, help="Trajectory plot (PNG); default: beside --out."),
 ) -> None:
     """Navigate a flight frame by frame and print the papers' Table 3 for it."""
+    if not (math.isfinite(gate_chi2) and gate_chi2 >= 0):
+        raise ConfigError(f"--gate-chi2 must be >= 0 (0: no gate), got {gate_chi2}")
+    if plot is not None:
+        check_plot_path(plot)
     source = parse_flight_source(flight)
     fl = source.open()
     chooser = make_chooser(selector, table)

@@ -17,7 +17,7 @@ from rich.table import Table
 
 from mlauvv.cli import app, console
 from mlauvv.errors import ConfigError, DataError
-from mlauvv.framework.flyrun import TableRow, navigation_table
+from mlauvv.framework.flyrun import TableRow, check_plot_path, navigation_table
 from mlauvv.framework.metrics import ErrorStats
 from mlauvv.framework.qgaussian import check_q
 from mlauvv.framework.recording import RunData, read_run, refuse_run
@@ -175,6 +175,8 @@ def sweep_q(
     ),
 ) -> None:
     """Sweep NExt-PF's q over (0, 3) on the logged measurements; print q* and plot the curve."""
+    if plot is not None:
+        check_plot_path(plot)
     qs = sweep_values(n)
     run = _read(run_path)
     gate = _gate(run, gate_chi2)

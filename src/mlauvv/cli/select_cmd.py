@@ -285,6 +285,15 @@ def select_eval_command(
     """The paper's Table 2 (hit ratios) and Table 3 (accumulated errors), with SBS/VBS/closed gap."""
     from mlauvv.selectors.evaluation import run_protocol
 
+    try:
+        split_list = [float(s) for s in splits.split(",") if s.strip()]
+    except ValueError:
+        raise ConfigError(f"--splits {splits!r}: expected numbers like 0.3,0.5,0.7") from None
+    sel_list = [s.strip() for s in selectors.split(",") if s.strip()]
+    if not sel_list:
+        raise ConfigError(
+            f"--selectors {selectors!r}: give at least one selector, e.g. mlp,bayes-net"
+        )
     kw = dict(
         spec=spec, criteria=criteria, invalid_error=invalid_error, drop_incomplete=drop_incomplete
     )
@@ -293,11 +302,6 @@ def select_eval_command(
     if val_table is not None:
         # run_protocol charges both flights one penalty for an invalid fix.
         vdata = load_data(val_table, features_table=val_features_table, flight=val_flight, **kw)
-    try:
-        split_list = [float(s) for s in splits.split(",") if s.strip()]
-    except ValueError:
-        raise ConfigError(f"--splits {splits!r}: expected numbers like 0.3,0.5,0.7") from None
-    sel_list = [s.strip() for s in selectors.split(",") if s.strip()]
     rep = run_protocol(
         data,
         selectors=sel_list,

@@ -112,6 +112,13 @@ def import_flight(
         raise DataError(f"flight import: {root} is not a folder", path=root)
     manifest = _manifest_path(root, out)
     poses_out = manifest.with_name(manifest.stem + "_poses.csv")
+    where = manifest.parent
+    if where.is_dir() and not where.stat().st_mode & 0o222:
+        # A read-only folder (the data's, say): its permissions mean "do not write here", even
+        # for a user (root) whom the OS would let through.
+        raise DataError(
+            f"{where} is read-only; write the manifest elsewhere with --out", path=where
+        )
     for p in (manifest, poses_out):
         if p.exists() and not force:
             raise DataError(f"{p} already exists; pass --force to overwrite it", path=p)

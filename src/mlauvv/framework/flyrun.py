@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from mlauvv.errors import DataError
+from mlauvv.errors import ConfigError, DataError
 from mlauvv.framework.metrics import ErrorStats
 from mlauvv.framework.navigator import (
     CHI2_2DOF_999,
@@ -183,6 +183,20 @@ def fly_flight(
             on_step(step)
     log.wall_s = time.perf_counter() - t0
     return log
+
+
+def check_plot_path(path: str | Path, option: str = "--plot") -> Path:
+    """``path`` with an image suffix matplotlib can write (checked before any work is done)."""
+    from matplotlib.backend_bases import FigureCanvasBase
+
+    p = Path(path)
+    kinds = FigureCanvasBase.get_supported_filetypes()
+    if p.suffix.lower().lstrip(".") not in kinds:
+        raise ConfigError(
+            f"{option} {p}: cannot write a plot as {p.suffix or '(no suffix)'}; "
+            f"use one of {', '.join('.' + k for k in sorted(kinds))}"
+        )
+    return p
 
 
 def plot_trajectory(log: FlightLog, path: str | Path, *, title: str = "", extra=None) -> Path:

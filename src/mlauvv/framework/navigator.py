@@ -118,6 +118,10 @@ class NavigatorConfig:
             raise ConfigError("navigator: coast_frames must be an integer >= 0")
         if not np.isfinite(self.coast_sigma_mps) or self.coast_sigma_mps < 0:
             raise ConfigError("navigator: coast_sigma_mps must be >= 0")
+        if not np.isfinite(self.min_confidence):
+            raise ConfigError(
+                f"navigator: min_confidence must be finite, got {self.min_confidence}"
+            )
         if self.gate_chi2 is not None and not (np.isfinite(self.gate_chi2) and self.gate_chi2 > 0):
             raise ConfigError(
                 f"navigator: gate_chi2 must be positive or None, got {self.gate_chi2}"
@@ -383,6 +387,9 @@ class Navigator:
     def _contain(self, faults, frame, key, plugin, stage, fn, *args):
         try:
             return self._timed(stage, key, fn, *args)
+        except ConfigError:
+            # A bad parameter fails on every frame: it is the user's to fix, not a frame's fault.
+            raise
         except Exception as exc:  # a faulty plugin must not end the flight; it is logged instead
             faults.append(Fault(frame.index, key, str(plugin), f"{type(exc).__name__}: {exc}"))
             return None

@@ -179,8 +179,12 @@ class RunWriter:
         self.open()
         return self
 
-    def __exit__(self, *exc: Any) -> None:
+    def __exit__(self, exc_type: Any, *exc: Any) -> None:
         self.close()
+        if exc_type is not None:
+            # The run did not finish: a complete-looking log of part of it would replay as if
+            # it were the whole flight, so none is left behind.
+            self.path.unlink(missing_ok=True)
 
     def open(self) -> None:
         try:

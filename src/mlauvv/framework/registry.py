@@ -104,6 +104,7 @@ class Registry(Mapping[str, PluginInfo[T]]):
     def create(self, name: str, **params: Any) -> T:
         """Instantiate plugin ``name`` with keyword ``params`` and check it can play its role."""
         info = self[name]
+        _check_number_params(self.space, name, info.factory, params)
         try:
             obj = info.factory(**params)
         except TypeError as exc:
@@ -116,6 +117,25 @@ class Registry(Mapping[str, PluginInfo[T]]):
                 f"lacks the role method {' or '.join(repr(m) for m in self.role_methods)}"
             )
         return obj
+
+
+def _check_number_params(space: str, name: str, factory: Any, params: Mapping[str, Any]) -> None:
+    """A parameter whose default is a number must not be given text, a list or a mapping (as a
+    mistyped ``--param k=abc`` or JSON ``{"k": "8"}`` would give): it would fail only later,
+    inside the plugin, as a ``TypeError`` on the first frame."""
+    try:
+        sig = inspect.signature(factory)
+    except (TypeError, ValueError):
+        return
+    for key, value in params.items():
+        p = sig.parameters.get(key)
+        if p is None or p.default is inspect.Parameter.empty:
+            continue
+        number_default = isinstance(p.default, int | float) and not isinstance(p.default, bool)
+        if number_default and isinstance(value, str | bytes | list | tuple | dict):
+            raise ConfigError(
+                f"{space} plugin {name!r}: parameter {key!r} must be a number, got {value!r}"
+            )
 
 
 class Registrar:

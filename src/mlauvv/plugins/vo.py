@@ -183,6 +183,12 @@ class FeatureVO(Algorithm):
     def _check_common(self) -> None:
         if self.model not in MOTION_MODELS:
             raise UnknownPluginError("vo motion model", str(self.model), sorted(MOTION_MODELS))
+        for key in ("ransac_px", "min_inliers", "max_side", "max_scale_change"):
+            value = getattr(self, key)
+            if isinstance(value, bool) or not isinstance(
+                value, (int, float, np.integer, np.floating)
+            ):
+                raise ConfigError(f"vo {self.name!r}: {key} must be a number, got {value!r}")
         if not (self.ransac_px > 0 and self.min_inliers >= 4 and self.max_side >= 32):
             raise ConfigError(
                 f"vo {self.name!r}: need ransac_px > 0, min_inliers >= 4, max_side >= 32"

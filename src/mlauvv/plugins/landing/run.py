@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from mlauvv.errors import ConfigError, RecordingError
+from mlauvv.errors import ConfigError, DataError, RecordingError
 from mlauvv.framework.registry import registries
 from mlauvv.plugins.landing.evaluation import iou
 from mlauvv.plugins.landing.geometry import StereoRig
@@ -82,11 +82,13 @@ class _Log:
             data = json.dumps(msg, allow_nan=False).encode()
             self.writer.add_message(self.channels[topic.topic], ns, data, ns)
 
-    def close(self, metadata: dict[str, str]) -> None:
+    def close(self, metadata: dict[str, str], *, complete: bool = True) -> None:
         if self.writer is not None:
             self.writer.add_metadata(METADATA_NAME, metadata)
             self.writer.finish()
             self._f.close()
+            if not complete:  # no complete-looking log of a run that stopped part way
+                Path(self._f.name).unlink(missing_ok=True)
 
 
 def _box_list(b) -> list[int] | None:
@@ -123,6 +125,7 @@ def land(
     box = anchor = None
     prev_height = prior = None
     last_d: list[float] = []
+    complete = False
     try:
         for frame in sequence:
             rig = StereoRig(frame.camera, frame.baseline)
@@ -169,7 +172,18 @@ def land(
                 log.put(TRACK, frame.timestamp, row["track"])
             if on_row is not None:
                 on_row(row)
+        if not run.rows:
+            skipped = getattr(sequence, "skipped", None) or []
+            why = (
+                f"; {len(skipped)} pair(s) skipped, first: {skipped[0][0]}: {skipped[0][1]}"
+                if skipped
+                else ""
+            )
+            raise DataError(
+                f"landing on {getattr(sequence, 'name', sequence)}: no frame to land on{why}"
+            )
         run.summary = summarise(run.rows)
+        complete = True
     finally:
         meta = {
             "format": RUN_FORMAT,
@@ -186,7 +200,7 @@ def land(
             ),
             "summary": json.dumps(run.summary),
         }
-        log.close(meta)
+        log.close(meta, complete=complete)
     return run
 
 
