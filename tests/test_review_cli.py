@@ -158,3 +158,28 @@ def test_flight_import_does_not_write_into_a_read_only_folder(capsys, tmp_path):
     assert code == 2
     one_error_line(err, "read-only")
     assert list(data.iterdir()) == []
+
+
+def test_lut_study_with_an_empty_range_is_an_error(capsys):
+    code, _, err = run(capsys, "lut", "study", "--min-bits", "10", "--max-bits", "3")
+    assert code == 2
+    one_error_line(err, "--min-bits")
+
+
+def test_demo_checks_frames_before_running_any_step(capsys):
+    code, out, err = run(capsys, "demo", "--preset", "small", "--frames", "0")
+    assert code == 2
+    one_error_line(err, "--frames")
+    assert "evaluate" not in out
+
+
+def test_demo_flies_a_short_preset_whole_by_default(monkeypatch, tmp_path):
+    """``mlauvv demo --preset small`` used to fail at step 5: 600 frames on a 176-frame path."""
+    import mlauvv.cli as cli
+    from mlauvv.cli import demo_cmd
+
+    seen = []
+    monkeypatch.setattr(cli, "main", lambda argv: seen.append(argv) or 0)
+    demo_cmd.demo(out=tmp_path, stride=6, frames=None, train_seed=0, fly_seed=1, preset="small")
+    fly = next(a for a in seen if a[0] == "fly")
+    assert fly[1] == "synthetic:1:small:48"

@@ -13,11 +13,12 @@ from pathlib import Path
 import typer
 
 from mlauvv.cli import app, console
-from mlauvv.errors import MlauvvError
+from mlauvv.errors import ConfigError, MlauvvError
 from mlauvv.framework.pipeline import PAPER_PIPELINES
 
 # The paper's nine pipelines with the neural edges on their CPU LUT back end: the same output
 # as the float MLP on every pixel (tests/test_lut.py), at a fraction of its cost.
+DEMO_FRAMES = 600  # frames flown by default (fewer when the preset has fewer)
 DEMO_PIPELINES = ",".join(p.replace("+mlp+", "+mlp-lut+") for p in PAPER_PIPELINES)
 
 
@@ -64,7 +65,9 @@ def demo_steps(
 def demo(
     out: Path = typer.Option(None, help="Keep the tables, model, run log and plot here."),
     stride: int = typer.Option(6, help="Evaluate every K-th frame of the training flights."),
-    frames: int = typer.Option(600, help="Frames of the flown flight."),
+    frames: int = typer.Option(
+        None, help="Frames of the flown flight (default: 600, or all of a shorter preset's)."
+    ),
     train_seed: int = typer.Option(0, help="Seed of the training world."),
     fly_seed: int = typer.Option(1, help="Seed of the world that is flown."),
     preset: str = typer.Option("default", help="Synthetic world preset (small: a quick look)."),
@@ -72,6 +75,13 @@ def demo(
     """Render the synthetic world, evaluate the pipelines, train a selector and fly (no data)."""
     from mlauvv.cli import main
 
+    if frames is None:
+        from mlauvv.datasets.synthetic import make_config
+
+        frames = min(DEMO_FRAMES, make_config(preset).n_frames)
+    for name, value, least in (("--frames", frames, 1), ("--stride", stride, 1)):
+        if value < least:  # checked here, not after minutes of evaluation in step 5
+            raise ConfigError(f"demo: {name} must be >= {least}, got {value}")
     with tempfile.TemporaryDirectory(prefix="mlauvv-demo-") as tmp:
         workdir = Path(out) if out is not None else Path(tmp)
         workdir.mkdir(parents=True, exist_ok=True)

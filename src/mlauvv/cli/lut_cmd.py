@@ -134,6 +134,8 @@ def lut_study(
     max_bits: int = typer.Option(16, help="Longest word length."),
 ) -> None:
     """Fixed-point flip study: patterns (of 512) whose decision changes at each word length."""
+    if min_bits > max_bits:
+        raise ConfigError(f"lut study: --min-bits {min_bits} exceeds --max-bits {max_bits}")
     net = default_network() if weights is None else load_network(weights)
     table = Table(title="fixed-point flip study (vs the float network)", title_justify="left")
     for col in ("word bits", "fraction bits", "flipped patterns", "codes"):
