@@ -183,3 +183,23 @@ def test_demo_flies_a_short_preset_whole_by_default(monkeypatch, tmp_path):
     demo_cmd.demo(out=tmp_path, stride=6, frames=None, train_seed=0, fly_seed=1, preset="small")
     fly = next(a for a in seen if a[0] == "fly")
     assert fly[1] == "synthetic:1:small:48"
+
+
+def test_a_truncated_run_warns_in_one_line_without_python_source(capsys, tmp_path):
+    import subprocess
+    import sys
+
+    path = tmp_path / "run.mcap"
+    assert run(capsys, "fly", "synthetic:1:small:24", "--out", path)[0] == 0
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(path.read_bytes()[: int(path.stat().st_size * 0.9)])
+    proc = subprocess.run(
+        [sys.executable, "-c", "from mlauvv.cli import run; run()", "replay", str(cut)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert proc.returncode == 0, proc.stderr
+    lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1 and lines[0].startswith("warning: ") and "cut.mcap" in lines[0], lines
+    assert "recovered" in lines[0] and "read_run" not in proc.stderr

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import importlib
 import sys
+import warnings
 
 import typer
 from rich.console import Console
@@ -49,9 +50,27 @@ def _load_commands() -> None:
         importlib.import_module(mod)
 
 
+def _format_warning(message, category, filename, lineno, line=None) -> str:
+    """mlauvv's own warnings as one ``warning: ...`` line, without Python's source location."""
+    if getattr(category, "__module__", "").startswith("mlauvv"):
+        return f"warning: {message}\n"
+    return _python_formatwarning(message, category, filename, lineno, line)
+
+
+_python_formatwarning = warnings.formatwarning
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point: run the CLI, turning :class:`MlauvvError` into one line and exit code 2."""
     _load_commands()
+    saved, warnings.formatwarning = warnings.formatwarning, _format_warning
+    try:
+        return _run(argv)
+    finally:
+        warnings.formatwarning = saved
+
+
+def _run(argv: list[str] | None) -> int:
     try:
         app(args=argv, standalone_mode=False)
     except MlauvvError as exc:
