@@ -203,3 +203,15 @@ def test_a_truncated_run_warns_in_one_line_without_python_source(capsys, tmp_pat
     lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]
     assert len(lines) == 1 and lines[0].startswith("warning: ") and "cut.mcap" in lines[0], lines
     assert "recovered" in lines[0] and "read_run" not in proc.stderr
+
+
+def test_a_feature_table_with_nan_names_line_and_column(tmp_path):
+    from mlauvv.errors import DataError
+    from mlauvv.selectors.featuretable import read_feature_table
+
+    path = tmp_path / "features.csv"
+    path.write_text(
+        "frame,frame_name,label,mean,std\n0,a,road,1.0,2.0\n1,b,road,nan,2.0\n2,c,road,1.0,2.0\n"
+    )
+    with pytest.raises(DataError, match=r"line 3, column 'mean': 'nan' is not a finite number"):
+        read_feature_table(path)

@@ -110,7 +110,9 @@ def read_feature_table(path: str | Path, names: Sequence[str] | None = None) -> 
         df["frame"] = df["frame"].astype(np.int64)
         vals = df[feat_cols].apply(pd.to_numeric, errors="raise").to_numpy(dtype=np.float64)
     except (ValueError, TypeError) as exc:
-        raise DataError(f"feature table {path}: non-numeric values: {exc}", path=path) from exc
+        raise DataError(
+            f"feature table {path}: {_first_bad_cell(df, feat_cols)}", path=path
+        ) from exc
     bad = np.flatnonzero(~np.all(np.isfinite(vals), axis=1))
     if bad.size:
         raise DataError(
@@ -121,3 +123,17 @@ def read_feature_table(path: str | Path, names: Sequence[str] | None = None) -> 
         raise DataError(f"feature table {path}: a frame appears twice", path=path)
     df[feat_cols] = vals
     return df
+
+
+def _first_bad_cell(df: pd.DataFrame, feat_cols: list[str]) -> str:
+    """Where the first value that is not a number sits, as ``line N, column 'c': 'v'``."""
+    for col in ["frame", *feat_cols]:
+        parsed = pd.to_numeric(df[col], errors="coerce")
+        bad = np.flatnonzero(parsed.isna().to_numpy() | ~np.isfinite(parsed.to_numpy(float)))
+        if col == "frame" and not bad.size:
+            frac = parsed.to_numpy(float) % 1 != 0
+            bad = np.flatnonzero(frac)
+        if bad.size:
+            i = int(bad[0])
+            return f"line {i + 2}, column {col!r}: {df[col].iloc[i]!r} is not a finite number"
+    return "non-numeric values"
