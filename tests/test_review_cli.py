@@ -215,3 +215,14 @@ def test_a_feature_table_with_nan_names_line_and_column(tmp_path):
     )
     with pytest.raises(DataError, match=r"line 3, column 'mean': 'nan' is not a finite number"):
         read_feature_table(path)
+
+
+def test_a_model_file_with_nan_says_so_not_truncated(tmp_path):
+    from mlauvv.errors import ModelFileError
+    from mlauvv.selectors.persistence import load_model
+
+    path = tmp_path / "model.json"
+    path.write_text('{"format": "mlauvv-selector", "version": 1, "state": {"w": NaN}}')
+    with pytest.raises(ModelFileError, match="non-finite number NaN") as info:
+        load_model(path)
+    assert "truncated" not in str(info.value)

@@ -141,6 +141,10 @@ def load_model(
     try:
         doc = json.loads(raw.decode("utf-8"), parse_constant=_reject_constant)
     except (UnicodeDecodeError, ValueError) as exc:
+        if str(exc).startswith("non-finite number"):
+            raise ModelFileError(
+                f"{where}: {exc} (a saved model holds finite numbers only)", path=path
+            ) from exc
         hint = (
             " (truncated?)"
             if raw[:1] == b"{"
