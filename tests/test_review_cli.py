@@ -226,3 +226,13 @@ def test_a_model_file_with_nan_says_so_not_truncated(tmp_path):
     with pytest.raises(ModelFileError, match="non-finite number NaN") as info:
         load_model(path)
     assert "truncated" not in str(info.value)
+
+
+def test_error_text_in_square_brackets_is_printed_not_taken_for_markup(capsys, tmp_path):
+    folder = tmp_path / "flight"
+    assert run(capsys, "flight", "render", "--out", folder, "--preset", "small", "-n", "2")[0] == 0
+    manifest = folder / "flight.toml"
+    manifest.write_text(manifest.read_text().replace('glob = "frames/*.png"', 'glob = "x/*.png"'))
+    code, _, err = run(capsys, "flight", "info", folder)
+    assert code == 2
+    one_error_line(err, "[frames] glob 'x/*.png'")

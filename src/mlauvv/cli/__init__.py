@@ -8,6 +8,7 @@ import warnings
 
 import typer
 from rich.console import Console
+from rich.markup import escape
 
 from mlauvv.errors import MlauvvError
 
@@ -74,13 +75,15 @@ def _run(argv: list[str] | None) -> int:
     try:
         app(args=argv, standalone_mode=False)
     except MlauvvError as exc:
-        err_console.print(f"[bold red]error:[/] {exc}", highlight=False, soft_wrap=True)
+        err_console.print(
+            f"[bold red]error:[/] {escape(str(exc))}", highlight=False, soft_wrap=True
+        )
         return EXIT_ERROR
     except OSError as exc:
         # A path the OS refuses (a folder where a file should be, no permission, disk full):
         # name the path, no traceback. Messages of mlauvv's own checks come as MlauvvError.
         err_console.print(
-            f"[bold red]error:[/] {_os_error_line(exc)}", highlight=False, soft_wrap=True
+            f"[bold red]error:[/] {escape(_os_error_line(exc))}", highlight=False, soft_wrap=True
         )
         return EXIT_ERROR
     except typer.Exit as exc:
