@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import typer
+from rich.markup import escape
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
 from rich.table import Table
 
@@ -61,7 +62,7 @@ def info_command(
             lt.add_row(name, str(count))
         console.print(lt)
     for w in caught:
-        console.print(f"[yellow]warning:[/] {w.message}", highlight=False)
+        console.print(f"[yellow]warning:[/] {escape(str(w.message))}", highlight=False)
     console.print(f"[green]ok[/]: {len(flight.records)} frames readable")
 
 

@@ -6,6 +6,7 @@ import warnings
 from pathlib import Path
 
 import typer
+from rich.markup import escape
 
 from mlauvv.cli import console
 from mlauvv.cli.flight_cmd import _progress, flight_app
@@ -101,4 +102,4 @@ def import_command(
         console.print(f"  {key}: {value}", highlight=False)
     console.print(summary_table(result.flight, check_frames(result.flight)))
     for msg in result.warnings:
-        console.print(f"[yellow]warning:[/] {msg}", highlight=False)
+        console.print(f"[yellow]warning:[/] {escape(str(msg))}", highlight=False)
