@@ -236,3 +236,24 @@ def test_error_text_in_square_brackets_is_printed_not_taken_for_markup(capsys, t
     code, _, err = run(capsys, "flight", "info", folder)
     assert code == 2
     one_error_line(err, "[frames] glob 'x/*.png'")
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["evaluate", "synthetic:0:small:2", "--seed", "-1"],
+        ["fly", "synthetic:1:small:2", "--seed", "-1"],
+        ["train", "--table", "t.csv", "--out", "m.json", "--seed", "-1"],
+        ["select-eval", "--table", "t.csv", "--seed", "-1"],
+        ["export-aslib", "t.csv", "out", "--seed", "-1"],
+        ["replay", "run.mcap", "--seed", "-1"],
+        ["mlp", "train", "--out", "w.json", "--seed", "-1"],
+        ["mlp", "search", "--out", "w.json", "--seed", "-1"],
+        ["demo", "--train-seed", "-1"],
+        ["land", "synthetic:seed=-1,frames=2", "-q"],
+    ],
+)
+def test_a_negative_seed_is_refused_without_a_traceback(capsys, argv):
+    code, _, err = run(capsys, *argv)
+    assert code == 2
+    assert "Traceback" not in err and "seed" in err

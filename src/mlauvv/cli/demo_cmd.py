@@ -68,8 +68,8 @@ def demo(
     frames: int = typer.Option(
         None, help="Frames of the flown flight (default: 600, or all of a shorter preset's)."
     ),
-    train_seed: int = typer.Option(0, help="Seed of the training world."),
-    fly_seed: int = typer.Option(1, help="Seed of the world that is flown."),
+    train_seed: int = typer.Option(0, min=0, help="Seed of the training world."),
+    fly_seed: int = typer.Option(1, min=0, help="Seed of the world that is flown."),
     preset: str = typer.Option("default", help="Synthetic world preset (small: a quick look)."),
 ) -> None:
     """Render the synthetic world, evaluate the pipelines, train a selector and fly (no data)."""

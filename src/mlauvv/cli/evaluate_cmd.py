@@ -110,7 +110,7 @@ def evaluate_command(
         "--prior-offset",
         help="Prior = ground truth + a seeded offset uniform on the disk of this radius (m).",
     ),
-    seed: int = typer.Option(0, "--seed", help="Seed of the prior offsets."),
+    seed: int = typer.Option(0, "--seed", min=0, help="Seed of the prior offsets."),
     window: float = typer.Option(
         DEFAULT_WINDOW_M, "--window", help="Side of the search window around the prior (m)."
     ),

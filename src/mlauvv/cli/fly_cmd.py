@@ -194,7 +194,7 @@ def fly(
         None, "--vo-param", help="VO parameter NAME=VALUE (repeatable), e.g. min_inliers=8."
     ),
     fuser: str = typer.Option("nextpf", help="Fuser (registry 'fusers')."),
-    seed: int = typer.Option(0, help="Seed of the filter's random numbers."),
+    seed: int = typer.Option(0, min=0, help="Seed of the filter's random numbers."),
     window_m: float = typer.Option(None, help="Search window side (m); default: the pipeline's."),
     min_confidence: float = typer.Option(0.0, help="Fixes with lower confidence are gated out."),
     gate_chi2: float = typer.Option(

@@ -50,7 +50,7 @@ def mlp_train(
     out: Path = typer.Option(
         None, "--out", help="Weights JSON to write (default: the shipped file)."
     ),
-    seed: int = typer.Option(0, help="Seed of the initial weights."),
+    seed: int = typer.Option(0, min=0, help="Seed of the initial weights."),
     hidden: int = typer.Option(18, help="Hidden neurons (paper: 18)."),
     learning_rate: float = typer.Option(0.73, help="Learning rate (paper: 0.73)."),
     momentum: float = typer.Option(0.85, help="Momentum (paper: 0.85)."),
@@ -223,7 +223,7 @@ def lut_bench(
 def mlp_search(
     out: Path = typer.Option(..., "--out", help="Weights JSON for the best network."),
     budget: int = typer.Option(60, help="Objective evaluations (each one training run)."),
-    seed: int = typer.Option(0, help="Seed of the search RNG."),
+    seed: int = typer.Option(0, min=0, help="Seed of the search RNG."),
     particles: int = typer.Option(3, help="MPCA particles."),
     max_epochs: int = typer.Option(150, help="Epoch limit of each candidate's training."),
     early_stop: bool = typer.Option(

@@ -106,7 +106,9 @@ def replay(
     q: float | None = typer.Option(None, "--q", help="re-fuse with NExt-PF at this q in [0, 3)"),
     particles: int | None = typer.Option(None, "--particles", help="re-fuse with N particles"),
     fuser: str | None = typer.Option(None, "--fuser", help="re-fuse with this fuser"),
-    seed: int | None = typer.Option(None, "--seed", help="seed of the re-fusion (default: logged)"),
+    seed: int | None = typer.Option(
+        None, "--seed", min=0, help="seed of the re-fusion (default: logged)"
+    ),
     gate_chi2: float | None = typer.Option(
         None, "--gate-chi2", help="re-gate the fixes at this chi2 (0: no gate; default: logged)"
     ),

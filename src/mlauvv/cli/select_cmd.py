@@ -155,7 +155,7 @@ def train_command(
     ),
     val: float = typer.Option(0.3, "--val", help="Held-out validation share."),
     cv: int = typer.Option(0, "--cv", help="Also report K-fold CV hit ratio on the training part."),
-    seed: int = typer.Option(0, "--seed", help="Seed of the split, CV folds and selector."),
+    seed: int = typer.Option(0, "--seed", min=0, help="Seed of the split, CV folds and selector."),
     features_table: Path | None = FEAT_TABLE_OPT,
     flight: str | None = FLIGHT_OPT,
     spec: str = SPEC_OPT,
@@ -268,7 +268,7 @@ def select_eval_command(
     ),
     val: float = typer.Option(0.3, "--val", help="Held-out share (same flight)."),
     target: str = typer.Option("class", "--target", help="class (paper) or frame."),
-    seed: int = typer.Option(0, "--seed"),
+    seed: int = typer.Option(0, "--seed", min=0),
     features_table: Path | None = FEAT_TABLE_OPT,
     flight: str | None = FLIGHT_OPT,
     val_table: Path | None = typer.Option(
@@ -365,7 +365,7 @@ def export_aslib_command(
     spec: str = SPEC_OPT,
     scenario_id: str = typer.Option("mlauvv", "--id", help="ASlib scenario_id."),
     folds: int = typer.Option(10, "--folds"),
-    seed: int = typer.Option(0, "--seed"),
+    seed: int = typer.Option(0, "--seed", min=0),
     drop_incomplete: bool = DROP_OPT,
 ) -> None:
     """Write the table and its features as an ASlib scenario (solution_quality)."""

@@ -53,6 +53,8 @@ def parse_synthetic_spec(spec: str) -> dict:
             raise ConfigError(
                 f"sequence {spec!r}: {key} must be {kind.__name__}, got {val!r}"
             ) from None
+    if out.get("seed", 0) < 0:
+        raise ConfigError(f"sequence {spec!r}: seed must be >= 0, got {out['seed']}")
     return out
 
 
