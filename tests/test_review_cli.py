@@ -257,3 +257,14 @@ def test_a_negative_seed_is_refused_without_a_traceback(capsys, argv):
     code, _, err = run(capsys, *argv)
     assert code == 2
     assert "Traceback" not in err and "seed" in err
+
+
+def test_saving_a_model_onto_a_folder_is_one_line_and_leaves_no_temp_file(tmp_path):
+    from mlauvv.errors import ModelFileError
+    from mlauvv.selectors import persistence
+
+    target = tmp_path / "model"
+    target.mkdir()
+    with pytest.raises(ModelFileError, match="is a folder"):
+        persistence.save_model(None, target)  # refused before the model is looked at
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["model"]

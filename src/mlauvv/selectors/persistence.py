@@ -108,12 +108,18 @@ def model_document(model: SelectorModel) -> dict[str, Any]:
 def save_model(model: SelectorModel, path: str | Path) -> Path:
     """Write ``model`` to ``path`` as JSON (atomically: a temp file renamed into place)."""
     path = Path(path)
+    if path.is_dir():
+        raise ModelFileError(f"model file {path} is a folder; give a file name", path=path)
     doc = model_document(model)
     text = json.dumps(doc, indent=1, allow_nan=False)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text, encoding="utf-8")
-    tmp.replace(path)
+    try:
+        tmp.write_text(text, encoding="utf-8")
+        tmp.replace(path)
+    except OSError:
+        tmp.unlink(missing_ok=True)  # no stray temp file beside a target that is a folder, say
+        raise
     return path
 
 
