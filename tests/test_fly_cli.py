@@ -93,3 +93,16 @@ def test_vo_parameters_reach_the_plugin_and_bad_ones_are_named(capsys):
     assert "no_such_param" in capsys.readouterr().err
     assert main(["fly", "synthetic:1:small:3", "--vo-param", "oops"]) == 2
     assert "NAME=VALUE" in capsys.readouterr().err
+
+
+def test_a_flight_without_reference_is_refused_naming_it(tmp_path, capsys):
+    from mlauvv.datasets.folder import write_flight_folder
+    from mlauvv.datasets.synthetic import render_flight
+    from mlauvv.framework.types import Flight
+
+    fl = render_flight(seed=0, preset="small", n_frames=3)
+    bare = Flight(fl.records, fl._loader, None, name="no-reference")
+    write_flight_folder(bare, tmp_path / "f")
+    assert main(["fly", str(tmp_path / "f")]) == 2
+    err = capsys.readouterr().err
+    assert "no-reference" in err and "no reference map" in err

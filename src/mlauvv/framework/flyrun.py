@@ -326,6 +326,11 @@ def run_fly(
     ``record``: write the run to this MCAP file (``metadata`` added to the run's own);
     ``progress(i)`` is called after every frame.
     """
+    if flight.reference is None:
+        raise DataError(
+            f"flight {flight.name!r} has no reference map to match frames against (give its "
+            "manifest a [reference] image with a world file, or a GeoTIFF)"
+        )
     nav = make_navigator(chooser, config)
     if record is None:
         return _fly(nav, flight, config, None, progress)

@@ -180,7 +180,12 @@ class Navigator:
         rng = rng if rng is not None else np.random.default_rng(0)
         ref = reference if reference is not None else getattr(flight, "reference", None)
         if ref is None:
-            raise DataError("navigator: the flight has no reference map to match against")
+            name = getattr(flight, "name", None)
+            which = f"flight {name!r}" if name else "the flight"
+            raise DataError(
+                f"navigator: {which} has no reference map to match frames against "
+                "(give its manifest a [reference] image with a world file, or a GeoTIFF)"
+            )
         prev: Frame | None = None
         last_vo: tuple[Measurement, float | None, float] | None = None
         coasted = 0
