@@ -56,9 +56,9 @@ def utm_epsg(zone: int, north: bool) -> str:
     return f"EPSG:{(32600 if north else 32700) + zone}"
 
 
-def parse_utm_epsg(crs: str) -> tuple[int, bool] | None:
+def parse_utm_epsg(crs: str | None) -> tuple[int, bool] | None:
     """``(zone, north)`` of a WGS84/UTM ``EPSG:326zz``/``EPSG:327zz`` string, else None."""
-    if not crs.upper().startswith("EPSG:"):
+    if not crs or not crs.upper().startswith("EPSG:"):
         return None
     try:
         code = int(crs.split(":", 1)[1])

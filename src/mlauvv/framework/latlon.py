@@ -11,17 +11,12 @@ import math
 
 import numpy as np
 
+# The ellipsoid and projection constants of the forward transform, so the pair stays inverse.
+from mlauvv.datasets.utm import _E0, _F, _K0, _N, _N0_SOUTH, _RECT
 from mlauvv.errors import InputError
 
-_A = 6378137.0
-_F = 1.0 / 298.257223563
-_K0 = 0.9996
-_E0 = 500000.0
-_N0_SOUTH = 10000000.0
-_N = _F / (2.0 - _F)
 _E2 = _F * (2.0 - _F)
 _E = math.sqrt(_E2)
-_RECT = (_A / (1.0 + _N)) * (1.0 + _N**2 / 4.0 + _N**4 / 64.0 + _N**6 / 256.0)
 _n = _N
 _BETA = (
     _n / 2 - 2 * _n**2 / 3 + 37 * _n**3 / 96 - _n**4 / 360 - 81 * _n**5 / 512
@@ -71,18 +66,3 @@ def utm_to_latlon(
     lon0 = (int(zone) - 1) * 6 - 180 + 3
     lon = lon0 + np.degrees(lam)
     return lat, lon
-
-
-def parse_utm_crs(crs: str | None) -> tuple[int, bool] | None:
-    """``(zone, north)`` of ``EPSG:326zz``/``EPSG:327zz`` (WGS84 / UTM), else None."""
-    if not crs or not crs.upper().startswith("EPSG:"):
-        return None
-    try:
-        code = int(crs.split(":", 1)[1])
-    except ValueError:
-        return None
-    if 32601 <= code <= 32660:
-        return code - 32600, True
-    if 32701 <= code <= 32760:
-        return code - 32700, False
-    return None

@@ -164,9 +164,9 @@ class RunWriter:
         self.jpeg_quality = int(jpeg_quality)
         self.max_particles = int(max_particles)
         crs = (self.metadata.get("flight") or {}).get("crs")
-        from mlauvv.framework.latlon import parse_utm_crs
+        from mlauvv.datasets.utm import parse_utm_epsg
 
-        self._utm = parse_utm_crs(crs)
+        self._utm = parse_utm_epsg(crs)
         origin = self.metadata.get("local_origin")
         self._origin = None if origin is None else np.asarray(origin, float).reshape(2)
         self._fh = None
