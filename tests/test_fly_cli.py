@@ -82,7 +82,7 @@ def test_make_chooser_defaults_to_a_fixed_pipeline():
 
 
 def test_vo_parameters_reach_the_plugin_and_bad_ones_are_named(capsys):
-    from mlauvv.cli.fly_cmd import parse_params
+    from mlauvv.cli.options import parse_params
 
     assert parse_params(["min_inliers=8", "ratio=0.7", "model=homography"], "--vo-param") == {
         "min_inliers": 8,

@@ -11,6 +11,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from rich.table import Table
 
 from mlauvv.cli import app, console
+from mlauvv.cli.options import parse_params
 from mlauvv.errors import ConfigError
 from mlauvv.framework.flightsource import parse_flight_source
 from mlauvv.framework.flyrun import (
@@ -60,27 +61,6 @@ def make_chooser(selector: str | None, table: Path | None = None) -> Any:
     from mlauvv.selectors.persistence import load_model
 
     return SelectorChooser.from_model(load_model(path, regs=regs), regs=regs)
-
-
-def parse_params(items: list[str] | None, option: str) -> dict[str, Any]:
-    """``NAME=VALUE`` items -> a dict; values become int, float, bool or stay strings."""
-    out: dict[str, Any] = {}
-    for item in items or []:
-        key, sep, text = item.partition("=")
-        if not sep or not key.strip():
-            raise ConfigError(f"{option} {item!r}: expected NAME=VALUE, e.g. min_inliers=8")
-        value: Any = text.strip()
-        if value.lower() in ("true", "false"):
-            value = value.lower() == "true"
-        else:
-            for conv in (int, float):
-                try:
-                    value = conv(text)
-                    break
-                except ValueError:
-                    continue
-        out[key.strip()] = value
-    return out
 
 
 def describe_chooser(chooser: Any) -> dict[str, Any]:

@@ -102,20 +102,9 @@ def load_data(
 
 
 def _parse_params(items: list[str] | None) -> dict[str, object]:
-    out: dict[str, object] = {}
-    for item in items or []:
-        key, sep, value = item.partition("=")
-        if not sep or not key.strip():
-            raise ConfigError(f"--param {item!r}: expected NAME=VALUE, e.g. generations=20")
-        v: object = value.strip()
-        for conv in (int, float):
-            try:
-                v = conv(value)
-                break
-            except ValueError:
-                continue
-        out[key.strip()] = v
-    return out
+    from mlauvv.cli.options import parse_params
+
+    return parse_params(items, "--param", "generations=20")
 
 
 def _fmt(v: float, pct: bool = False) -> str:
