@@ -18,9 +18,8 @@ import cv2
 import numpy as np
 
 from mlauvv.datasets.synthetic import render_flight
-from mlauvv.framework.flyrun import FlightLog
-from mlauvv.framework.navigator import FixedChooser, Navigator, NavigatorConfig
-from mlauvv.framework.registry import registries
+from mlauvv.framework.flyrun import FlightLog, FlyConfig, make_navigator
+from mlauvv.framework.navigator import FixedChooser, Navigator
 
 CAMERA_HZ = 25.0
 
@@ -49,13 +48,7 @@ def reference_op_ms(repeats: int = 200) -> float:
 
 
 def make_nav(pipeline: str, vo: str, particles: int) -> Navigator:
-    regs = registries()
-    return Navigator(
-        chooser=FixedChooser(pipeline),
-        vo=regs.vo.create(vo),
-        fuser=regs.fusers.create("nextpf", n_particles=particles),
-        config=NavigatorConfig(),
-    )
+    return make_navigator(FixedChooser(pipeline), FlyConfig(vo=vo, particles=particles))
 
 
 def speed(args) -> None:
