@@ -4,7 +4,7 @@ Run ``python bench/bench_edges.py [--frames N] [--repeats R] [--threads T]``. Fr
 Seneca frames (median-filtered, resized to 360x288) when the data directory is found
 (``$MLAUVV_DATA`` or ``../shared/data``), synthetic aerial-like frames otherwise. All four
 operations run in the same process on the same frames, interleaved (see
-:func:`mlauvv.backends.timing.time_operations`); ratios are what to compare across machines,
+:func:`mlauvv.framework.evaluation.edge_timing.time_operations`); ratios are what to compare across machines,
 the paper's Table 2 (Raspberry Pi B, 700 MHz ARM11; Spartan-6 over SPI) is printed beside them.
 """
 
@@ -17,7 +17,12 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from mlauvv.backends.timing import PAPER_TABLE2_S, edge_operations, textured_frame, time_operations
+from mlauvv.framework.evaluation.edge_timing import (
+    PAPER_TABLE2_S,
+    edge_operations,
+    textured_frame,
+    time_operations,
+)
 
 H, W = 288, 360
 

@@ -18,8 +18,8 @@ import cv2
 import numpy as np
 
 from mlauvv.datasets.synthetic import render_flight
-from mlauvv.framework.flyrun import FlightLog, FlyConfig, make_navigator
-from mlauvv.framework.navigator import FixedChooser, Navigator
+from mlauvv.framework.navigation.fly import FlightLog, FlyConfig, make_navigator
+from mlauvv.framework.navigation.navigator import FixedChooser, Navigator
 
 CAMERA_HZ = 25.0
 

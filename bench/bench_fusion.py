@@ -6,7 +6,7 @@ A second table sweeps q on the same simulated measurements (10 % gross outliers 
 4 m fixes, 10 % missing, biased VO) and prints the mean position error per q over 3 seeds
 against VO alone and the fixes alone: the fusion problem without vision, where the heavy tails
 of q > 1 are meant to pay.
-Measurements come from :func:`mlauvv.framework.simulate.simulate_sequence` (fixed seed), so
+Measurements come from :func:`mlauvv.datasets.simulate.simulate_sequence` (fixed seed), so
 resampling happens as often as in a real flight. The reference operation, timed in the same
 run and on the same particle count, is one ``(M, 2) @ (2, 2)`` product plus ``np.exp`` of
 ``M`` floats (the irreducible numpy work a vectorised step cannot avoid), so the ratio is
@@ -27,8 +27,8 @@ import time  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from mlauvv.framework.registry import registries  # noqa: E402
-from mlauvv.framework.simulate import simulate_sequence  # noqa: E402
+from mlauvv.datasets.simulate import simulate_sequence  # noqa: E402
+from mlauvv.framework.core.registry import registries  # noqa: E402
 
 QS = (0.5, 1.0, 2.57)
 
@@ -96,7 +96,7 @@ def main() -> None:
 
 
 def accuracy_sweep(particles: int, seeds: tuple[int, ...] = (0, 1, 2), frames: int = 300) -> None:
-    from mlauvv.framework.metrics import ErrorStats
+    from mlauvv.framework.core.metrics import ErrorStats
 
     qs = (0.5, 1.0, 1.5, 2.0, 2.57, 2.9)
     rows: dict[str, list[float]] = {f"q={q:g}": [] for q in qs}

@@ -26,7 +26,7 @@ import numpy as np
 
 from mlauvv.datasets import load_flight
 from mlauvv.datasets.importer import import_flight
-from mlauvv.framework.imageio import read_image
+from mlauvv.framework.core.imageio import read_image
 
 
 def data_root() -> Path:

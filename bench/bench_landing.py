@@ -44,13 +44,13 @@ from mlauvv.datasets.synthetic_stereo import (  # noqa: E402
     target_box_in_view,
     truth_at,
 )
-from mlauvv.plugins.landing import SgbmStereo, StereoRig, ZnccStereo  # noqa: E402
-from mlauvv.plugins.landing.evaluation import run_tracker  # noqa: E402
-from mlauvv.plugins.landing.geometry import (  # noqa: E402
+from mlauvv.framework.core.stereo_geometry import (  # noqa: E402
     attitude_matrix,
     horizontal_displacement,
     pixel_rays,
 )
+from mlauvv.framework.landing.evaluation import run_tracker  # noqa: E402
+from mlauvv.plugins.landing import SgbmStereo, StereoRig, ZnccStereo  # noqa: E402
 from mlauvv.plugins.landing.plane import ransac_inliers, refine_plane  # noqa: E402
 from mlauvv.plugins.landing.stereo import _WindowStats, check_pair, detect_fast  # noqa: E402
 from mlauvv.plugins.landing.tracker import KnnTracker  # noqa: E402

@@ -32,10 +32,10 @@ from collections.abc import Callable
 import cv2
 import numpy as np
 
-from mlauvv.framework.geometry import warp_north_up
-from mlauvv.framework.pipeline import PRESETS, Pipeline
-from mlauvv.framework.registry import registries
-from mlauvv.framework.types import CameraIntrinsics, Frame, FrameRecord, ReferenceMap
+from mlauvv.framework.core.geometry import warp_north_up
+from mlauvv.framework.core.registry import registries
+from mlauvv.framework.core.types import CameraIntrinsics, Frame, FrameRecord, ReferenceMap
+from mlauvv.framework.evaluation.pipeline import PRESETS, Pipeline
 
 H, W, WINDOW = 288, 360, 400
 GSD = 0.5

@@ -24,7 +24,7 @@ import numpy as np  # noqa: E402
 
 from mlauvv.datasets.synthetic import render_flight  # noqa: E402
 from mlauvv.datasets.synthetic.world import _cached_world  # noqa: E402
-from mlauvv.framework.types import LAND_COVER_CLASSES  # noqa: E402
+from mlauvv.framework.core.types import LAND_COVER_CLASSES  # noqa: E402
 
 
 class Clock:

@@ -16,7 +16,7 @@ import time
 from pathlib import Path
 
 from mlauvv.datasets.synthetic import render_flight
-from mlauvv.framework.evaluate import evaluate_flight
+from mlauvv.framework.evaluation.evaluate import evaluate_flight
 from mlauvv.selectors.evaluation import run_protocol
 from mlauvv.selectors.featuretable import compute_feature_table, write_feature_table
 from mlauvv.selectors.targets import SelectionData

@@ -31,9 +31,9 @@ import cv2
 import numpy as np
 
 from mlauvv.datasets.synthetic import render_flight
-from mlauvv.framework.imageio import read_image
-from mlauvv.framework.registry import registries
-from mlauvv.framework.types import CameraIntrinsics, Frame, FrameRecord
+from mlauvv.framework.core.imageio import read_image
+from mlauvv.framework.core.registry import registries
+from mlauvv.framework.core.types import CameraIntrinsics, Frame, FrameRecord
 
 ESTIMATORS = ("orb", "sift", "klt")
 MODELS = ("affine", "homography", "fundamental")

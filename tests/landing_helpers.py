@@ -9,7 +9,7 @@ import cv2
 import numpy as np
 
 from mlauvv.datasets.synthetic_stereo import StereoDescent, render_descent
-from mlauvv.framework.types import CameraIntrinsics
+from mlauvv.framework.core.types import CameraIntrinsics
 
 SMALL_CAMERA = CameraIntrinsics(fx=275.0, fy=275.0, cx=159.5, cy=119.5, width=320, height=240)
 

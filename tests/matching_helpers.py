@@ -2,7 +2,7 @@
 
 A reference is blurred noise (texture everywhere) at ``REF_GSD`` m/px; a frame is the reference
 resampled through the same camera geometry the rest of mlauvv uses
-(:func:`mlauvv.framework.geometry.image_to_ground`), at a chosen position, heading and altitude.
+(:func:`mlauvv.framework.core.geometry.image_to_ground`), at a chosen position, heading and altitude.
 """
 
 from __future__ import annotations
@@ -12,8 +12,8 @@ import functools
 import cv2
 import numpy as np
 
-from mlauvv.framework.geometry import image_to_ground
-from mlauvv.framework.types import CameraIntrinsics, Flight, FrameRecord, ReferenceMap
+from mlauvv.framework.core.geometry import image_to_ground
+from mlauvv.framework.core.types import CameraIntrinsics, Flight, FrameRecord, ReferenceMap
 
 REF_GSD = 0.5
 ORIGIN = (500_000.0, 4_600_000.0)  # map position of the reference's top-left pixel centre

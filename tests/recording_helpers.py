@@ -8,10 +8,10 @@ from pathlib import Path
 import numpy as np
 
 from matching_helpers import _load, make_record, map_of_pixel, textured_reference
-from mlauvv.framework.navigator import FixedChooser, Navigator, NavigatorConfig, Step
-from mlauvv.framework.recording import RunWriter, run_metadata
-from mlauvv.framework.registry import registries
-from mlauvv.framework.types import Flight
+from mlauvv.framework.core.registry import registries
+from mlauvv.framework.core.types import Flight
+from mlauvv.framework.navigation.navigator import FixedChooser, Navigator, NavigatorConfig, Step
+from mlauvv.framework.runlog.writer import RunWriter, run_metadata
 
 PIPELINE = "gauss+canny+ncc"
 

@@ -12,8 +12,8 @@ import pytest
 from mlauvv.cli import main
 from mlauvv.datasets.folder import load_flight, write_flight_folder
 from mlauvv.datasets.synthetic import render_flight
-from mlauvv.framework.evaluate import evaluate_flight
-from mlauvv.framework.performance import COLUMNS, PerformanceTable
+from mlauvv.framework.evaluation.evaluate import evaluate_flight
+from mlauvv.framework.evaluation.performance import COLUMNS, PerformanceTable
 
 PIPES = ["none+canny+ncc", "average+sobel+ncc"]
 
@@ -146,7 +146,7 @@ def test_bad_options_are_one_line_errors_with_exit_code_2(capsys, folder, args, 
 
 def test_an_unreachable_scheduler_is_a_clear_error(capsys, folder, monkeypatch):
     pytest.importorskip("dask.distributed")
-    monkeypatch.setattr("mlauvv.framework.evaluate.DASK_CONNECT_TIMEOUT_S", 0.5)
+    monkeypatch.setattr("mlauvv.framework.evaluation.evaluate.DASK_CONNECT_TIMEOUT_S", 0.5)
     code, stdout, err = evaluate(capsys, folder, "-p", PIPES[0], "--scheduler", "tcp://127.0.0.1:9")
     assert code == 2 and "cannot reach the Dask scheduler 'tcp://127.0.0.1:9'" in err
     assert "mean err" not in stdout

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from mlauvv.errors import ConfigError, InputError, UnknownPluginError
-from mlauvv.framework.registry import registries
+from mlauvv.framework.core.registry import registries
 from mlauvv.plugins.edges import CannyEdges, SobelEdges
 from mlauvv.plugins.features import (
     HistogramFeatures,
@@ -137,7 +137,7 @@ def test_non_image_input_is_an_input_error():
 
 @pytest.mark.realdata
 def test_stats8_on_real_seneca_frames(data_dir):
-    from mlauvv.framework.imageio import read_image
+    from mlauvv.framework.core.imageio import read_image
 
     frames = sorted((data_dir / "seneca" / "frames_900").glob("*.jpg"))[:3]
     if not frames:

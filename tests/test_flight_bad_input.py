@@ -26,9 +26,9 @@ from mlauvv.errors import (
     PluginError,
     UnknownPluginError,
 )
-from mlauvv.framework.hookspecs import hookimpl
-from mlauvv.framework.pipeline import Pipeline
-from mlauvv.framework.registry import build_registries, registries, reset_registries
+from mlauvv.framework.core.hookspecs import hookimpl
+from mlauvv.framework.core.registry import build_registries, registries, reset_registries
+from mlauvv.framework.evaluation.pipeline import Pipeline
 from test_flight_folder import H, W, edit, tiny_flight
 
 

@@ -12,7 +12,7 @@ import pytest
 from mlauvv.datasets import load_flight, write_flight_folder
 from mlauvv.datasets.folder import PosesOutsideReferenceWarning, check_frames
 from mlauvv.errors import DataError, GeoreferenceError, ImageReadError
-from mlauvv.framework.types import CameraIntrinsics, Flight, FrameRecord, ReferenceMap
+from mlauvv.framework.core.types import CameraIntrinsics, Flight, FrameRecord, ReferenceMap
 
 W, H = 48, 32
 

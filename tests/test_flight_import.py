@@ -27,9 +27,9 @@ from mlauvv.datasets.track import (
     measure_pair_motion,
     track_headings,
 )
-from mlauvv.datasets.utm import latlon_to_utm, utm_zone
 from mlauvv.errors import DataError
-from mlauvv.framework.latlon import utm_to_latlon
+from mlauvv.framework.core.latlon import utm_to_latlon
+from mlauvv.framework.core.utm import latlon_to_utm, utm_zone
 
 GSD = 0.1  # m/px of the synthetic ground
 E0, N0 = 500000.0, 4100000.0  # map position of ground pixel (0, 0)

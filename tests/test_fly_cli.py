@@ -10,7 +10,7 @@ from mcap.reader import make_reader
 from mlauvv.cli import main
 from mlauvv.cli.fly_cmd import make_chooser
 from mlauvv.errors import ConfigError
-from mlauvv.framework.navigator import FixedChooser
+from mlauvv.framework.navigation.navigator import FixedChooser
 
 FLIGHT = "synthetic:1:small:20"
 
@@ -38,8 +38,8 @@ def test_fly_prints_table3_writes_a_plot_and_an_mcap_that_the_reader_opens(tmp_p
 
 
 def test_single_best_is_chosen_on_a_training_table(tmp_path):
-    from mlauvv.framework.evaluate import evaluate_flight
-    from mlauvv.framework.flightsource import parse_flight_source
+    from mlauvv.datasets.flightsource import parse_flight_source
+    from mlauvv.framework.evaluation.evaluate import evaluate_flight
 
     table = evaluate_flight(
         parse_flight_source("synthetic:0:small:8"),
@@ -98,7 +98,7 @@ def test_vo_parameters_reach_the_plugin_and_bad_ones_are_named(capsys):
 def test_a_flight_without_reference_is_refused_naming_it(tmp_path, capsys):
     from mlauvv.datasets.folder import write_flight_folder
     from mlauvv.datasets.synthetic import render_flight
-    from mlauvv.framework.types import Flight
+    from mlauvv.framework.core.types import Flight
 
     fl = render_flight(seed=0, preset="small", n_frames=3)
     bare = Flight(fl.records, fl._loader, None, name="no-reference")

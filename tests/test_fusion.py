@@ -7,11 +7,11 @@ import math
 import numpy as np
 import pytest
 
+from mlauvv.datasets.simulate import simulate_sequence
 from mlauvv.errors import ConfigError, InputError, UnknownPluginError
-from mlauvv.framework import resampling as rs
-from mlauvv.framework.registry import registries
-from mlauvv.framework.simulate import simulate_sequence
-from mlauvv.framework.types import Measurement
+from mlauvv.framework.core import resampling as rs
+from mlauvv.framework.core.registry import registries
+from mlauvv.framework.core.types import Measurement
 from mlauvv.plugins.fusion import FusionEstimate
 
 WEIGHTS = np.array([0.05, 0.3, 0.0, 0.15, 0.1, 0.25, 0.05, 0.1])

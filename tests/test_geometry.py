@@ -8,7 +8,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from mlauvv.errors import InputError
-from mlauvv.framework.geometry import ground_to_image, image_to_ground, warp_north_up
+from mlauvv.framework.core.geometry import ground_to_image, image_to_ground, warp_north_up
 
 
 @pytest.mark.parametrize(

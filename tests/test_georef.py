@@ -11,7 +11,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from mlauvv.errors import GeoreferenceError, ImageReadError
-from mlauvv.framework.types import ReferenceMap
+from mlauvv.framework.core.types import ReferenceMap
 
 SENECA_WORLD = (0.4619529867, 0.0, 0.0, -0.4619529867, 305919.8099577557, 4545647.7067131838)
 

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from mlauvv.errors import ImageReadError
-from mlauvv.framework.imageio import image_size, read_image
+from mlauvv.framework.core.imageio import image_size, read_image
 
 
 @pytest.fixture

@@ -10,7 +10,7 @@ import pytest
 from mcap.reader import make_reader
 
 from mlauvv.cli import main
-from mlauvv.plugins.landing.topics import METADATA_NAME, RUN_FORMAT
+from mlauvv.framework.runlog.landing_topics import METADATA_NAME, RUN_FORMAT
 
 SPEC = "synthetic:seed=0,frames=4,end=3,width=320,cell=0.04"
 
@@ -78,8 +78,8 @@ def test_bad_arguments_give_one_line_and_exit_code_2(argv, message, capsys):
 
 
 def test_land_can_track_the_best_safe_area_or_measure_the_centre_untracked(tmp_path):
-    from mlauvv.plugins.landing.run import LandingConfig, land
-    from mlauvv.plugins.landing.sequence import open_sequence
+    from mlauvv.framework.landing.run import LandingConfig, land
+    from mlauvv.framework.landing.sequence import open_sequence
 
     seq = open_sequence("synthetic:seed=2,frames=2,end=5,width=240,cell=0.04")
     out = tmp_path / "safe.mcap"

@@ -9,8 +9,8 @@ from landing_helpers import SMALL_CAMERA, small_descent
 from mlauvv.datasets.motion_stereo import rectify_pair
 from mlauvv.datasets.synthetic_stereo import render_view
 from mlauvv.errors import DataError
+from mlauvv.framework.core.stereo_geometry import attitude_matrix
 from mlauvv.plugins.landing import StereoRig, ZnccStereo
-from mlauvv.plugins.landing.geometry import attitude_matrix
 
 
 @pytest.fixture(scope="module")

@@ -10,8 +10,8 @@ import pytest
 from landing_helpers import SMALL_CAMERA, shifted_pair, small_frame, textured
 from mlauvv.datasets.synthetic_stereo import truth_at
 from mlauvv.errors import ConfigError, InputError
+from mlauvv.framework.core.stereo_geometry import attitude_matrix, horizontal_displacement
 from mlauvv.plugins.landing import SgbmStereo, StereoRig, ZnccStereo
-from mlauvv.plugins.landing.geometry import attitude_matrix, horizontal_displacement
 from mlauvv.plugins.landing.plane import plane_slope_deg, ransac_plane
 
 RIG = StereoRig(SMALL_CAMERA, 0.1)

@@ -9,8 +9,8 @@ import pytest
 
 from landing_helpers import small_descent, textured
 from mlauvv.errors import ConfigError, InputError
+from mlauvv.framework.landing.evaluation import iou, run_tracker
 from mlauvv.plugins.landing import KnnTracker
-from mlauvv.plugins.landing.evaluation import iou, run_tracker
 from mlauvv.plugins.landing.tracker import BoxFeatures, KnnNeurons
 
 

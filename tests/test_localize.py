@@ -17,16 +17,16 @@ from matching_helpers import (
     textured_reference,
 )
 from mlauvv.errors import ConfigError, GeoreferenceError, InputError, UnknownPluginError
-from mlauvv.framework.localize import LocateParams, search_window
-from mlauvv.framework.pipeline import (
+from mlauvv.framework.core.registry import registries
+from mlauvv.framework.core.types import CameraIntrinsics, Frame, ReferenceMap
+from mlauvv.framework.evaluation.localize import LocateParams, search_window
+from mlauvv.framework.evaluation.pipeline import (
     PAPER_PIPELINES,
     PRESETS,
     Pipeline,
     expand_pipelines,
     paper_pipelines,
 )
-from mlauvv.framework.registry import registries
-from mlauvv.framework.types import CameraIntrinsics, Frame, ReferenceMap
 
 
 @pytest.fixture(scope="module")

@@ -13,7 +13,7 @@ from mlauvv.backends.lut import apply_lut, compile_lut, load_lut, save_lut
 from mlauvv.backends.mlp import EdgeMLP, train_edge_mlp
 from mlauvv.backends.weights import default_network
 from mlauvv.errors import InputError, ModelFileError
-from mlauvv.framework.registry import registries
+from mlauvv.framework.core.registry import registries
 
 NET = default_network()
 LUT = compile_lut(NET)

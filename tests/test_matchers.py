@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from mlauvv.errors import InputError
-from mlauvv.framework.registry import registries
+from mlauvv.framework.core.registry import registries
 from mlauvv.plugins.matchers import MatchResult, NccMatcher, PhaseMatcher
 
 MATCHERS = ["ncc", "phase"]

@@ -9,10 +9,15 @@ import pytest
 from tests.matching_helpers import _load, make_record, map_of_pixel, textured_reference
 
 from mlauvv.errors import ConfigError, DataError
-from mlauvv.framework.flyrun import FlyConfig, refuse, run_fly
-from mlauvv.framework.navigator import FixedChooser, Navigator, NavigatorConfig, SelectorChooser
-from mlauvv.framework.registry import registries
-from mlauvv.framework.types import Flight, Measurement
+from mlauvv.framework.core.registry import registries
+from mlauvv.framework.core.types import Flight, Measurement
+from mlauvv.framework.navigation.fly import FlyConfig, refuse, run_fly
+from mlauvv.framework.navigation.navigator import (
+    FixedChooser,
+    Navigator,
+    NavigatorConfig,
+    SelectorChooser,
+)
 
 PIPELINE = "gauss+canny+ncc"
 VO = "sift"  # the blurred-noise test texture has too few ORB/FAST corners
@@ -192,9 +197,7 @@ def test_refusing_the_logged_measurements_with_the_same_seed_reproduces_the_flow
         init_sigma_m=cfg.navigator.init_sigma_m,
     )
     np.testing.assert_array_equal(again, np.asarray(result.log.estimate))
-    other = refuse(
-        result.log, fuser="nextpf", params=cfg.fuser_params(), seed=8, init_sigma_m=5.0
-    )
+    other = refuse(result.log, fuser="nextpf", params=cfg.fuser_params(), seed=8, init_sigma_m=5.0)
     assert not np.array_equal(other, again)
 
 
@@ -224,7 +227,7 @@ def test_a_selector_chooser_reports_features_and_probabilities():
 
 
 def test_the_innovation_gate_rejects_a_confident_fix_far_from_the_prediction_and_can_be_undone():
-    from mlauvv.framework.navigator import innovation_gate, ungate
+    from mlauvv.framework.navigation.navigator import innovation_gate, ungate
 
     cov = np.eye(2) * 4.0
     near = Measurement(np.array([3.0, 0.0]), np.eye(2), confidence=9.0, source="p")
@@ -256,7 +259,7 @@ def test_a_lost_filter_relocalises_by_a_whole_reference_search_and_replay_agrees
     reloc = [s for s in steps if s.fusion_status == "relocalised"]
     assert reloc and reloc[0].fix.reason.startswith("relocalisation")
     assert np.linalg.norm(steps[-1].estimate - steps[-1].truth) < 3.0
-    from mlauvv.framework.flyrun import refuse_measurements
+    from mlauvv.framework.navigation.fly import refuse_measurements
 
     again = refuse_measurements(
         start,

@@ -11,7 +11,7 @@ from mlauvv.backends.binary import all_patterns, binarise, edge_label, window_co
 from mlauvv.backends.mlp import EdgeMLP, train_edge_mlp
 from mlauvv.backends.weights import default_network, load_network, save_network
 from mlauvv.errors import ConfigError, InputError, ModelFileError
-from mlauvv.framework.registry import registries
+from mlauvv.framework.core.registry import registries
 
 
 def test_labelling_rule_marks_centre_on_region_boundary():

@@ -11,15 +11,15 @@ import numpy as np
 import pytest
 
 from matching_helpers import small_flight
-from mlauvv.errors import ConfigError, DataError, InputError, UnknownPluginError
-from mlauvv.framework.evaluate import evaluate_flight, prior_for
-from mlauvv.framework.flightsource import (
+from mlauvv.datasets.flightsource import (
     FactoryFlightSource,
     FolderFlightSource,
     SyntheticFlightSource,
     parse_flight_source,
 )
-from mlauvv.framework.performance import COLUMNS, PerformanceTable, class_summary
+from mlauvv.errors import ConfigError, DataError, InputError, UnknownPluginError
+from mlauvv.framework.evaluation.evaluate import evaluate_flight, prior_for
+from mlauvv.framework.evaluation.performance import COLUMNS, PerformanceTable, class_summary
 
 PIPES = ["none+canny+ncc", "average+sobel+ncc"]
 

@@ -9,7 +9,7 @@ import pytest
 from scipy import integrate, stats
 
 from mlauvv.errors import ConfigError, InputError
-from mlauvv.framework import qgaussian as qg
+from mlauvv.framework.core import qgaussian as qg
 
 
 @pytest.mark.parametrize("q", [0.0, 0.3, 0.9, 0.999, 1.0, 1.001, 1.5, 2.0, 2.57, 2.9])

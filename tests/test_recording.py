@@ -14,18 +14,18 @@ from mcap.writer import Writer
 from mcap_protobuf.decoder import DecoderFactory
 
 from mlauvv.errors import DataError, RecordingError
-from mlauvv.framework import topics as T
-from mlauvv.framework.latlon import utm_to_latlon
-from mlauvv.framework.navigator import Choice, Fault, NavigatorConfig
-from mlauvv.framework.recording import (
+from mlauvv.framework.core.latlon import utm_to_latlon
+from mlauvv.framework.core.types import Measurement
+from mlauvv.framework.navigation.navigator import Choice, Fault, NavigatorConfig
+from mlauvv.framework.navigation.replay import refuse_run
+from mlauvv.framework.runlog import topics as T
+from mlauvv.framework.runlog.writer import (
     RecordingWarning,
     RunWriter,
     decode_measurement,
     encode_measurement,
     read_run,
-    refuse_run,
 )
-from mlauvv.framework.types import Measurement
 from recording_helpers import fly_and_record, line_flight
 
 

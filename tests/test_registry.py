@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 
 from mlauvv.errors import ConfigError, PluginError, UnknownPluginError
-from mlauvv.framework.hookspecs import hookimpl
-from mlauvv.framework.pipeline import Pipeline, PipelineSpec
-from mlauvv.framework.registry import SPACES, build_registries, registries
+from mlauvv.framework.core.hookspecs import hookimpl
+from mlauvv.framework.core.registry import SPACES, build_registries, registries
+from mlauvv.framework.evaluation.pipeline import Pipeline, PipelineSpec
 
 REPO = Path(__file__).resolve().parents[1]
 

@@ -10,8 +10,9 @@ import pytest
 
 from mlauvv.cli import main
 from mlauvv.cli.replay_cmd import sweep, sweep_values
-from mlauvv.framework.metrics import ErrorStats
-from mlauvv.framework.recording import RecordingWarning, RunWriter, read_run, refuse_run
+from mlauvv.framework.core.metrics import ErrorStats
+from mlauvv.framework.navigation.replay import refuse_run
+from mlauvv.framework.runlog.writer import RecordingWarning, RunWriter, read_run
 from recording_helpers import fly_and_record, line_flight
 
 

@@ -105,7 +105,7 @@ def test_select_eval_with_no_selector_is_an_error(capsys, tmp_path):
 
 def test_a_number_parameter_given_text_is_a_config_error():
     from mlauvv.errors import ConfigError
-    from mlauvv.framework.registry import registries
+    from mlauvv.framework.core.registry import registries
 
     with pytest.raises(ConfigError, match="min_inliers"):
         registries().vo.create("orb", min_inliers="8")

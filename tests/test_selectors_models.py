@@ -14,7 +14,7 @@ import pytest
 from sklearn.utils.estimator_checks import parametrize_with_checks
 
 from mlauvv.errors import ConfigError, InputError
-from mlauvv.framework.registry import registries
+from mlauvv.framework.core.registry import registries
 from mlauvv.selectors.baselines import OracleSelector, RandomSelector, SingleBestSelector
 from mlauvv.selectors.bayesnet import BayesNetSelector, discretise, quantile_edges
 from mlauvv.selectors.dag_ga import DagGA, crossover, is_acyclic, mutate, random_dag, reaches

@@ -89,7 +89,7 @@ def test_load_selector_is_what_the_navigator_needs(saved, data):
 def test_navigator_chooser_runs_a_loaded_model(saved, name):
     from types import SimpleNamespace
 
-    from mlauvv.framework.navigator import SelectorChooser
+    from mlauvv.framework.navigation.navigator import SelectorChooser
 
     chooser = SelectorChooser.from_model(load_model(saved[name]))
     frame = SimpleNamespace(gray=(np.arange(288 * 360) % 199).astype(np.uint8).reshape(288, 360))

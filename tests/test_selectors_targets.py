@@ -7,7 +7,7 @@ import pandas as pd
 import pytest
 
 from mlauvv.errors import ConfigError, DataError
-from mlauvv.framework.performance import PerformanceTable
+from mlauvv.framework.evaluation.performance import PerformanceTable
 from mlauvv.selectors.targets import (
     Criteria,
     SelectionData,

@@ -20,8 +20,8 @@ from mlauvv.datasets.synthetic import (
 )
 from mlauvv.datasets.synthetic.world import _cached_world
 from mlauvv.errors import ConfigError, InputError
-from mlauvv.framework.geometry import image_to_ground, warp_north_up
-from mlauvv.framework.types import LAND_COVER_CLASSES, Flight
+from mlauvv.framework.core.geometry import image_to_ground, warp_north_up
+from mlauvv.framework.core.types import LAND_COVER_CLASSES, Flight
 
 
 @pytest.fixture(scope="module")

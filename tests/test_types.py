@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from mlauvv.errors import InputError
-from mlauvv.framework.types import (
+from mlauvv.framework.core.types import (
     CameraIntrinsics,
     Flight,
     Frame,

@@ -14,7 +14,7 @@ from mlauvv.backends.synth import synthesize, yosys_available
 from mlauvv.backends.verilog import generate_verilog, write_verilog
 from mlauvv.backends.weights import default_network
 from mlauvv.errors import ConfigError, InputError
-from mlauvv.framework.registry import registries
+from mlauvv.framework.core.registry import registries
 
 LUT = compile_lut(default_network())
 MAX_W = 160
@@ -66,7 +66,7 @@ def test_without_stalls_one_pixel_per_clock(sim):
 def test_simulation_matches_on_a_real_seneca_crop(sim, data_dir):
     import cv2
 
-    from mlauvv.framework.imageio import read_image
+    from mlauvv.framework.core.imageio import read_image
 
     frames = sorted((data_dir / "seneca" / "frames_900").glob("*.[jJ][pP][gG]"))
     if not frames:

@@ -11,10 +11,10 @@ import numpy as np
 import pytest
 
 from mlauvv.errors import ConfigError, InputError, UnknownPluginError
-from mlauvv.framework.geometry import image_to_ground
-from mlauvv.framework.imageio import read_image
-from mlauvv.framework.registry import registries
-from mlauvv.framework.types import CameraIntrinsics, Frame, FrameRecord
+from mlauvv.framework.core.geometry import image_to_ground
+from mlauvv.framework.core.imageio import read_image
+from mlauvv.framework.core.registry import registries
+from mlauvv.framework.core.types import CameraIntrinsics, Frame, FrameRecord
 from mlauvv.plugins.vo import motion_from_fundamental
 
 CAM = CameraIntrinsics(fx=600, fy=600, cx=179.5, cy=143.5, width=360, height=288)
@@ -94,7 +94,7 @@ def test_klt_without_heading_priors_searches_rotations(ground):
 
 
 def _image_offset(e, n, heading):
-    from mlauvv.framework.geometry import ground_to_image
+    from mlauvv.framework.core.geometry import ground_to_image
 
     return ground_to_image(e, n, heading, 1.0)
 

@@ -8,7 +8,7 @@ except PackageNotFoundError:  # running from a source tree without installation
     __version__ = "0.0.0+src"
 
 from mlauvv.errors import MlauvvError
-from mlauvv.framework.hookspecs import hookimpl
-from mlauvv.framework.registry import registries
+from mlauvv.framework.core.hookspecs import hookimpl
+from mlauvv.framework.core.registry import registries
 
 __all__ = ["MlauvvError", "__version__", "hookimpl", "registries"]

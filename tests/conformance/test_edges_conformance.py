@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from mlauvv.errors import InputError, PluginError
-from mlauvv.framework.registry import registries
+from mlauvv.framework.core.registry import registries
 
 NAMES = registries().edges.names()
 

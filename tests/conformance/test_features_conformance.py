@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from mlauvv.errors import InputError
-from mlauvv.framework.registry import registries
+from mlauvv.framework.core.registry import registries
 
 FEATURES = registries().features.names()
 

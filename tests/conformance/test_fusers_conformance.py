@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from mlauvv.errors import InputError
-from mlauvv.framework.registry import registries
-from mlauvv.framework.types import Measurement
+from mlauvv.framework.core.registry import registries
+from mlauvv.framework.core.types import Measurement
 
 FUSERS = registries().fusers.names()
 START = np.array([500_000.0, 4_600_000.0])

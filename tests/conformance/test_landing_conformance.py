@@ -14,7 +14,7 @@ import pytest
 
 from landing_helpers import SMALL_CAMERA, shifted_pair, textured
 from mlauvv.errors import InputError
-from mlauvv.framework.registry import registries
+from mlauvv.framework.core.registry import registries
 
 REG = registries().landing
 NAMES = REG.names()

@@ -16,7 +16,7 @@ import pytest
 from sklearn.exceptions import NotFittedError
 
 from mlauvv.errors import InputError
-from mlauvv.framework.registry import registries
+from mlauvv.framework.core.registry import registries
 from mlauvv.selectors.evaluation import fit_selector, predict_selector
 from mlauvv.selectors.persistence import SelectorModel, load_model, save_model
 from mlauvv.selectors.targets import SelectionData, make_targets

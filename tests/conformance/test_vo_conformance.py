@@ -11,8 +11,8 @@ import pytest
 from tests.test_navigator import track_flight
 
 from mlauvv.errors import InputError
-from mlauvv.framework.registry import registries
-from mlauvv.framework.types import Frame, Measurement
+from mlauvv.framework.core.registry import registries
+from mlauvv.framework.core.types import Frame, Measurement
 
 VO = registries().vo.names()
 

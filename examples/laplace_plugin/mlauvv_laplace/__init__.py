@@ -4,8 +4,8 @@ import cv2
 import numpy as np
 
 from mlauvv import hookimpl
-from mlauvv.framework.base import Algorithm
-from mlauvv.framework.types import as_gray
+from mlauvv.framework.core.base import Algorithm
+from mlauvv.framework.core.types import as_gray
 
 
 class LaplaceEdges(Algorithm):

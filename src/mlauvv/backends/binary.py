@@ -21,7 +21,7 @@ import cv2
 import numpy as np
 
 from mlauvv.errors import ConfigError, InputError
-from mlauvv.framework.types import as_gray
+from mlauvv.framework.core.types import as_gray
 
 N_INPUTS = 9
 N_PATTERNS = 512

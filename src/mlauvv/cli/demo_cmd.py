@@ -14,7 +14,7 @@ import typer
 
 from mlauvv.cli import app, console
 from mlauvv.errors import ConfigError, MlauvvError
-from mlauvv.framework.pipeline import PAPER_PIPELINES
+from mlauvv.framework.evaluation.pipeline import PAPER_PIPELINES
 
 # The paper's nine pipelines with the neural edges on their CPU LUT back end: the same output
 # as the float MLP on every pixel (tests/test_lut.py), at a fraction of its cost.

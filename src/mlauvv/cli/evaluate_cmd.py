@@ -11,12 +11,16 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from rich.table import Table
 
 from mlauvv.cli import app, console, err_console
+from mlauvv.datasets.flightsource import parse_flight_source
 from mlauvv.errors import ConfigError
-from mlauvv.framework.evaluate import DEFAULT_PRIOR_OFFSET_M, check_options, evaluate_flight
-from mlauvv.framework.flightsource import parse_flight_source
-from mlauvv.framework.localize import DEFAULT_WINDOW_M
-from mlauvv.framework.performance import ClassSummary, PerformanceTable, class_summary
-from mlauvv.framework.pipeline import expand_pipelines
+from mlauvv.framework.evaluation.evaluate import (
+    DEFAULT_PRIOR_OFFSET_M,
+    check_options,
+    evaluate_flight,
+)
+from mlauvv.framework.evaluation.localize import DEFAULT_WINDOW_M
+from mlauvv.framework.evaluation.performance import ClassSummary, PerformanceTable, class_summary
+from mlauvv.framework.evaluation.pipeline import expand_pipelines
 
 
 def _cell(value: float, n_invalid: int, best: bool) -> str:

@@ -84,7 +84,7 @@ def render_command(
     from mlauvv.datasets.manifest import MANIFEST_NAME
     from mlauvv.datasets.synthetic import render_flight
     from mlauvv.errors import ConfigError, DataError
-    from mlauvv.framework.types import LAND_COVER_CLASSES
+    from mlauvv.framework.core.types import LAND_COVER_CLASSES
 
     # Refuse bad options before the slow part (painting the world) rather than after it.
     if image_format.lower().lstrip(".") not in IMAGE_FORMATS:

@@ -12,23 +12,23 @@ from rich.table import Table
 
 from mlauvv.cli import app, console
 from mlauvv.cli.options import parse_params
+from mlauvv.datasets.flightsource import parse_flight_source
 from mlauvv.errors import ConfigError
-from mlauvv.framework.flightsource import parse_flight_source
-from mlauvv.framework.flyrun import (
+from mlauvv.framework.core.registry import registries
+from mlauvv.framework.core.types import Flight
+from mlauvv.framework.navigation.fly import (
     FlyConfig,
     FlyResult,
     check_plot_path,
     plot_trajectory,
     run_fly,
 )
-from mlauvv.framework.navigator import (
+from mlauvv.framework.navigation.navigator import (
     CHI2_2DOF_999,
     FixedChooser,
     NavigatorConfig,
     SelectorChooser,
 )
-from mlauvv.framework.registry import registries
-from mlauvv.framework.types import Flight
 
 DEFAULT_PIPELINE = "none+canny+ncc"
 
@@ -44,7 +44,7 @@ def make_chooser(selector: str | None, table: Path | None = None) -> Any:
                 "--selector single-best needs --table TABLE (a performance table of a training "
                 "flight, from 'mlauvv evaluate'): the single best is chosen on training data"
             )
-        from mlauvv.framework.performance import PerformanceTable
+        from mlauvv.framework.evaluation.performance import PerformanceTable
         from mlauvv.selectors.evaluation import single_best
         from mlauvv.selectors.targets import SelectionData
 

@@ -1,7 +1,7 @@
 """``mlauvv land SEQUENCE --out RUN.mcap``: stereo landing on a descent or motion-stereo pairs.
 
 Prints per-frame distance error, displacement error and tracking success, then a summary; logs
-the same to MCAP (topics in :mod:`mlauvv.plugins.landing.topics`).
+the same to MCAP (topics in :mod:`mlauvv.framework.runlog.landing_topics`).
 """
 
 from __future__ import annotations
@@ -51,8 +51,8 @@ def land_command(
     quiet: bool = typer.Option(False, "--quiet", "-q", help="Summary only."),
 ) -> None:
     """Track a landing box and measure distance and displacement to it, frame by frame."""
-    from mlauvv.plugins.landing.run import LandingConfig, land
-    from mlauvv.plugins.landing.sequence import open_sequence
+    from mlauvv.framework.landing.run import LandingConfig, land
+    from mlauvv.framework.landing.sequence import open_sequence
 
     seq = open_sequence(sequence)
     cfg = LandingConfig(

@@ -14,7 +14,6 @@ from mlauvv.backends.lut import compile_lut, load_lut
 from mlauvv.backends.mlp import train_edge_mlp
 from mlauvv.backends.mpca import EdgeMLPFunctional, search_edge_mlp
 from mlauvv.backends.synth import synthesize
-from mlauvv.backends.timing import PAPER_TABLE2_S, textured_frame, time_operations
 from mlauvv.backends.transfer import (
     LINKS,
     SCHEDULES,
@@ -33,6 +32,7 @@ from mlauvv.backends.weights import (
 )
 from mlauvv.cli import app, console
 from mlauvv.errors import ConfigError
+from mlauvv.framework.evaluation.edge_timing import PAPER_TABLE2_S, textured_frame, time_operations
 
 # tables go to a wide console: columns stay whole when stdout is not a terminal
 _wide = Console(width=140)

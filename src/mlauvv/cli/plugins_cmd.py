@@ -6,7 +6,7 @@ import typer
 from rich.table import Table
 
 from mlauvv.cli import app, console
-from mlauvv.framework.registry import registries
+from mlauvv.framework.core.registry import registries
 
 
 @app.command("plugins")

@@ -17,10 +17,11 @@ from rich.table import Table
 
 from mlauvv.cli import app, console
 from mlauvv.errors import ConfigError, DataError
-from mlauvv.framework.flyrun import TableRow, check_plot_path, navigation_table
-from mlauvv.framework.metrics import ErrorStats
-from mlauvv.framework.qgaussian import check_q
-from mlauvv.framework.recording import RunData, read_run, refuse_run
+from mlauvv.framework.core.metrics import ErrorStats
+from mlauvv.framework.core.qgaussian import check_q
+from mlauvv.framework.navigation.fly import TableRow, check_plot_path, navigation_table
+from mlauvv.framework.navigation.replay import flight_log, refuse_run
+from mlauvv.framework.runlog.writer import RunData, read_run
 
 PARTICLE_FUSERS = ("nextpf", "pf-gauss")
 
@@ -141,7 +142,7 @@ def replay(
                 if same
                 else f"[red]replay differs from the log by up to {diff:.3g} m[/]"
             )
-    rows = navigation_table(run.flight_log(), extra)
+    rows = navigation_table(flight_log(run), extra)
     _out().print(table3(rows, f"Position error, {run_path.name}"))
 
 
@@ -188,7 +189,7 @@ def sweep_q(
         raise DataError(f"sweep-q {run_path}: no q gave a finite error")
     best = int(np.nanargmin(errs))
     q_star, e_star = float(qs[best]), float(errs[best])
-    log = run.flight_log()
+    log = flight_log(run)
     a = log.arrays()
     vo, cv = ErrorStats.of(a["vo"], a["truth"]).mean, ErrorStats.of(a["fix"], a["truth"]).mean
     _say(

@@ -50,7 +50,7 @@ def _progress() -> Progress:
 
 
 def _open_flight(text: str):
-    from mlauvv.framework.flightsource import parse_flight_source
+    from mlauvv.datasets.flightsource import parse_flight_source
 
     return parse_flight_source(text).open()
 
@@ -218,7 +218,7 @@ def train_command(
 
 
 def _factory(selector: str):
-    from mlauvv.framework.registry import registries
+    from mlauvv.framework.core.registry import registries
 
     return registries().selectors[selector].factory
 

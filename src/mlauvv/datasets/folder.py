@@ -30,8 +30,8 @@ from mlauvv.datasets import tomlw
 from mlauvv.datasets.manifest import FORMAT, MANIFEST_NAME, VERSION, Manifest, read_manifest
 from mlauvv.datasets.poses import PoseRow, check_monotonic, read_poses_csv, write_poses_csv
 from mlauvv.errors import ConfigError, DataError, GeoreferenceError, ImageReadError, InputError
-from mlauvv.framework.imageio import image_size, read_image
-from mlauvv.framework.types import CameraIntrinsics, Flight, FrameRecord, ReferenceMap
+from mlauvv.framework.core.imageio import image_size, read_image
+from mlauvv.framework.core.types import CameraIntrinsics, Flight, FrameRecord, ReferenceMap
 
 
 class PosesOutsideReferenceWarning(UserWarning):

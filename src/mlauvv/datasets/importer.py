@@ -54,11 +54,11 @@ from mlauvv.datasets.track import (
     heading_prior,
     measure_pair_motion,
 )
-from mlauvv.datasets.utm import latlon_to_utm, parse_utm_epsg, utm_epsg, utm_zone
 from mlauvv.errors import DataError, GeoreferenceError, InputError, MlauvvError
-from mlauvv.framework.georef import find_world_file
-from mlauvv.framework.imageio import IMAGE_SUFFIXES, image_size
-from mlauvv.framework.types import Flight, ReferenceMap
+from mlauvv.framework.core.georef import find_world_file
+from mlauvv.framework.core.imageio import IMAGE_SUFFIXES, image_size
+from mlauvv.framework.core.types import Flight, ReferenceMap
+from mlauvv.framework.core.utm import latlon_to_utm, parse_utm_epsg, utm_epsg, utm_zone
 
 
 class FlightImportWarning(UserWarning):

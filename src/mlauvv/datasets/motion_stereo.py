@@ -23,8 +23,8 @@ import cv2
 import numpy as np
 
 from mlauvv.errors import DataError
-from mlauvv.framework.imageio import read_image
-from mlauvv.framework.types import CameraIntrinsics
+from mlauvv.framework.core.imageio import read_image
+from mlauvv.framework.core.types import CameraIntrinsics
 
 IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".tif", ".tiff")
 

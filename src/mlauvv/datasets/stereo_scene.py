@@ -15,8 +15,8 @@ import cv2
 import numpy as np
 
 from mlauvv.errors import ConfigError
-from mlauvv.framework.types import CameraIntrinsics
-from mlauvv.plugins.landing.geometry import pixel_rays
+from mlauvv.framework.core.stereo_geometry import pixel_rays
+from mlauvv.framework.core.types import CameraIntrinsics
 
 
 @dataclass(frozen=True, eq=False)

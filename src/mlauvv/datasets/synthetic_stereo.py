@@ -19,8 +19,8 @@ import numpy as np
 
 from mlauvv.datasets.stereo_scene import StereoScene, make_scene, render_view, sample_grid
 from mlauvv.errors import ConfigError
-from mlauvv.framework.types import CameraIntrinsics
-from mlauvv.plugins.landing.geometry import attitude_matrix, pixel_rays, project
+from mlauvv.framework.core.stereo_geometry import attitude_matrix, pixel_rays, project
+from mlauvv.framework.core.types import CameraIntrinsics
 
 __all__ = [  # the scene and the renderer are re-exported: one import for stereo data
     "DEFAULT_CAMERA",

@@ -8,7 +8,7 @@
   alone does not hold: the height above ground and the camera's mounting/crab angle.
 
 All angles are degrees clockwise from north (the heading convention of
-:mod:`mlauvv.framework.geometry`).
+:mod:`mlauvv.framework.core.geometry`).
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ import cv2
 import numpy as np
 
 from mlauvv.errors import DataError
-from mlauvv.framework.imageio import read_image
+from mlauvv.framework.core.imageio import read_image
 
 
 def wrap180(deg: np.ndarray | float) -> np.ndarray:

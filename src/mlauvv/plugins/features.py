@@ -23,10 +23,10 @@ import cv2
 import numpy as np
 
 from mlauvv.errors import ConfigError, InputError
-from mlauvv.framework.base import Algorithm
-from mlauvv.framework.hookspecs import hookimpl
-from mlauvv.framework.registry import Registries, registries
-from mlauvv.framework.types import as_gray
+from mlauvv.framework.core.base import Algorithm
+from mlauvv.framework.core.hookspecs import hookimpl
+from mlauvv.framework.core.registry import Registries, registries
+from mlauvv.framework.core.types import as_gray
 from mlauvv.plugins.edges import CannyEdges, SobelEdges
 
 

@@ -10,9 +10,9 @@ import cv2
 import numpy as np
 
 from mlauvv.errors import ConfigError
-from mlauvv.framework.base import Algorithm
-from mlauvv.framework.hookspecs import hookimpl
-from mlauvv.framework.types import as_gray
+from mlauvv.framework.core.base import Algorithm
+from mlauvv.framework.core.hookspecs import hookimpl
+from mlauvv.framework.core.types import as_gray
 
 
 def _odd_size(ksize: int, who: str) -> int:

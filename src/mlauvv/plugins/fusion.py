@@ -29,11 +29,11 @@ from typing import Any
 import numpy as np
 
 from mlauvv.errors import ConfigError, InputError
-from mlauvv.framework.base import Algorithm
-from mlauvv.framework.hookspecs import hookimpl
-from mlauvv.framework.qgaussian import check_q, logpdf_2d, support_halfwidth
-from mlauvv.framework.resampling import effective_sample_size, get_resampler
-from mlauvv.framework.types import Measurement
+from mlauvv.framework.core.base import Algorithm
+from mlauvv.framework.core.hookspecs import hookimpl
+from mlauvv.framework.core.qgaussian import check_q, logpdf_2d, support_halfwidth
+from mlauvv.framework.core.resampling import effective_sample_size, get_resampler
+from mlauvv.framework.core.types import Measurement
 
 CHI2_2DOF_95 = 5.991464547107979  # chi-square quantile (2 dof, p = 0.95) for credible ellipses
 
@@ -183,7 +183,7 @@ class NextPF(FuserBase):
         (the particles diffuse around where they were).
     fix_sigma : std (m) per axis used for a fix that carries no covariance.
     resample_threshold : resample when ESS < threshold * M (0 never, 1 always).
-    resampler : a scheme of :mod:`mlauvv.framework.resampling` (``systematic`` as in the paper).
+    resampler : a scheme of :mod:`mlauvv.framework.core.resampling` (``systematic`` as in the paper).
     reinit_after : a fix whose support (q < 1) holds no particle is rejected; after this many
         consecutive rejections the particles are re-seeded around the fix (the filter is lost).
         0 never re-seeds.

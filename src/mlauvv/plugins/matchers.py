@@ -34,8 +34,8 @@ import numpy as np
 import scipy.fft as sfft
 
 from mlauvv.errors import ConfigError, InputError
-from mlauvv.framework.base import Algorithm
-from mlauvv.framework.hookspecs import hookimpl
+from mlauvv.framework.core.base import Algorithm
+from mlauvv.framework.core.hookspecs import hookimpl
 
 MIN_SIDELOBE = 8
 """Fewest sidelobe positions for which a PSR is computed."""

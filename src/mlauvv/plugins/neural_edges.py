@@ -21,9 +21,9 @@ from mlauvv.backends.iverilog import EdgeSimulator
 from mlauvv.backends.lut import apply_lut, check_lut, compile_lut, load_lut
 from mlauvv.backends.mlp import EdgeMLP
 from mlauvv.backends.weights import default_network, load_network
-from mlauvv.framework.base import Algorithm
-from mlauvv.framework.hookspecs import hookimpl
-from mlauvv.framework.types import as_gray
+from mlauvv.framework.core.base import Algorithm
+from mlauvv.framework.core.hookspecs import hookimpl
+from mlauvv.framework.core.types import as_gray
 
 
 class _NeuralEdgeBase(Algorithm):

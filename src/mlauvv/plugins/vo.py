@@ -16,7 +16,7 @@ Motion models (parameter ``model``), kept in :data:`MOTION_MODELS`:
   degenerate scene for ``F``, so this model is reported but is not the default.
 
 The image displacement of the camera centre is turned into map metres by
-:func:`mlauvv.framework.geometry.image_to_ground` with ``prev``'s heading prior and GSD; the
+:func:`mlauvv.framework.core.geometry.image_to_ground` with ``prev``'s heading prior and GSD; the
 rotation between the frames (a fixed wing without gimbal yaws between frames) is returned in
 ``extras["dheading_deg"]`` (clockwise, like heading), so that a navigator without a heading
 sensor can integrate it. A frame without texture, or a pair that cannot be matched, gives an
@@ -35,10 +35,10 @@ import cv2
 import numpy as np
 
 from mlauvv.errors import ConfigError, InputError, UnknownPluginError
-from mlauvv.framework.base import Algorithm
-from mlauvv.framework.geometry import image_to_ground
-from mlauvv.framework.hookspecs import hookimpl
-from mlauvv.framework.types import Frame, Measurement
+from mlauvv.framework.core.base import Algorithm
+from mlauvv.framework.core.geometry import image_to_ground
+from mlauvv.framework.core.hookspecs import hookimpl
+from mlauvv.framework.core.types import Frame, Measurement
 
 
 @dataclass

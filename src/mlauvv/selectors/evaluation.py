@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from mlauvv.errors import ConfigError, DataError, InputError
-from mlauvv.framework.registry import Registries, registries
+from mlauvv.framework.core.registry import Registries, registries
 from mlauvv.selectors.targets import SelectionData, class_best, make_targets, split_frames
 
 

@@ -21,7 +21,7 @@ import numpy as np
 import pandas as pd
 
 from mlauvv.errors import DataError, InputError
-from mlauvv.framework.registry import Registries
+from mlauvv.framework.core.registry import Registries
 from mlauvv.plugins.features import make_features
 
 ID_COLUMNS = ("frame", "frame_name", "label")

@@ -28,8 +28,8 @@ from typing import Any
 import numpy as np
 
 from mlauvv.errors import MlauvvError, ModelFileError, PluginError
-from mlauvv.framework.pipeline import PipelineSpec
-from mlauvv.framework.registry import Registries, registries
+from mlauvv.framework.core.registry import Registries, registries
+from mlauvv.framework.evaluation.pipeline import PipelineSpec
 
 FORMAT = "mlauvv-selector"
 VERSION = 1

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from mlauvv.framework.hookspecs import hookimpl
+from mlauvv.framework.core.hookspecs import hookimpl
 from mlauvv.selectors.baselines import OracleSelector, RandomSelector, SingleBestSelector
 from mlauvv.selectors.bayesnet import BayesNetSelector
 from mlauvv.selectors.mlp import MLPSelector

@@ -116,7 +116,7 @@ def table_frame(table: object) -> pd.DataFrame:
     Accepts a DataFrame, a CSV path, or an object with ``to_dataframe()`` / ``.df``.
     """
     if isinstance(table, str | Path):
-        from mlauvv.framework.performance import PerformanceTable
+        from mlauvv.framework.evaluation.performance import PerformanceTable
 
         # The table's own reader: its format (nan, true/false, row checks) stays defined in
         # one place, and its errors name the file and line.

@@ -1,6 +1,6 @@
 """Nadir camera frames rendered from a :class:`~.world.WorldRaster`.
 
-Geometry follows :mod:`mlauvv.framework.geometry` exactly: a ground point at offset
+Geometry follows :mod:`mlauvv.framework.core.geometry` exactly: a ground point at offset
 ``(de, dn)`` from the camera's ground position appears at image offset
 ``ground_to_image(de, dn, heading, gsd)`` from the principal point ``(cx, cy)``.
 
@@ -19,8 +19,8 @@ import numpy as np
 
 from mlauvv.datasets.synthetic.world import WorldRaster
 from mlauvv.errors import ConfigError
-from mlauvv.framework.geometry import image_to_ground
-from mlauvv.framework.types import CameraIntrinsics
+from mlauvv.framework.core.geometry import image_to_ground
+from mlauvv.framework.core.types import CameraIntrinsics
 
 _DETAIL_GSD = 0.08  # m/px of the detail textures
 _DETAIL_SIZES = (256, 199)  # tile sizes (px); co-prime so the sum repeats only every ~4 km

@@ -1,4 +1,4 @@
-"""``render_flight``: a lazy, seeded synthetic :class:`~mlauvv.framework.types.Flight`.
+"""``render_flight``: a lazy, seeded synthetic :class:`~mlauvv.framework.core.types.Flight`.
 
 Ground truth and priors. ``FrameRecord.position`` is the true ``(easting, northing)`` below
 the camera. ``FrameRecord.heading`` and ``FrameRecord.altitude`` are PRIORS: the true value
@@ -39,7 +39,7 @@ from mlauvv.datasets.synthetic.world import (
     stream_rng,
 )
 from mlauvv.errors import ConfigError, InputError
-from mlauvv.framework.types import CameraIntrinsics, Flight, FrameRecord, ReferenceMap
+from mlauvv.framework.core.types import CameraIntrinsics, Flight, FrameRecord, ReferenceMap
 
 
 @dataclass(frozen=True, eq=False)

@@ -16,7 +16,7 @@ import numpy as np
 
 from mlauvv.datasets.synthetic import _geom as geo
 from mlauvv.datasets.synthetic.scene import FieldLook, Scene, car_color
-from mlauvv.framework.types import LAND_COVER_CLASSES
+from mlauvv.framework.core.types import LAND_COVER_CLASSES
 
 SHIFT = 4  # fixed-point bits for cv2 drawing: sub-pixel accurate outlines
 _ONE = 1 << SHIFT

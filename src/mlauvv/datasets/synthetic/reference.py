@@ -17,7 +17,7 @@ import numpy as np
 
 from mlauvv.datasets.synthetic.world import WorldRaster
 from mlauvv.errors import ConfigError
-from mlauvv.framework.types import ReferenceMap
+from mlauvv.framework.core.types import ReferenceMap
 
 
 @dataclass(frozen=True)

@@ -12,7 +12,7 @@ import numpy as np
 from mlauvv.datasets.synthetic.paint import LABEL_CODES, paint_labels, paint_world
 from mlauvv.datasets.synthetic.scene import DATES, Scene, WorldConfig, generate_scene
 from mlauvv.errors import ConfigError, InputError
-from mlauvv.framework.types import LAND_COVER_CLASSES, CameraIntrinsics
+from mlauvv.framework.core.types import LAND_COVER_CLASSES, CameraIntrinsics
 
 # Independent random streams of one seed (SeedSequence spawn keys): changing how one part draws
 # numbers never changes another part.

@@ -10,8 +10,8 @@ Registered in space ``landing``; each plugin plays one of the space's roles:
 
 from __future__ import annotations
 
-from mlauvv.framework.hookspecs import hookimpl
-from mlauvv.plugins.landing.geometry import StereoRig
+from mlauvv.framework.core.hookspecs import hookimpl
+from mlauvv.framework.core.stereo_geometry import StereoRig
 from mlauvv.plugins.landing.safe_area import SafeArea, SafeAreaDetector
 from mlauvv.plugins.landing.sgbm import SgbmStereo
 from mlauvv.plugins.landing.stereo import StereoEstimate, StereoMatches, ZnccStereo

@@ -16,13 +16,13 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from mlauvv.errors import InputError
-from mlauvv.framework.types import Measurement, as_gray
-from mlauvv.plugins.landing.geometry import (
+from mlauvv.framework.core.stereo_geometry import (
     StereoRig,
     attitude_matrix,
     horizontal_displacement,
     pixel_rays,
 )
+from mlauvv.framework.core.types import Measurement, as_gray
 from mlauvv.plugins.landing.plane import PlaneFit, plane_slope_deg, ransac_inliers, refine_plane
 
 Box = tuple[int, int, int, int]

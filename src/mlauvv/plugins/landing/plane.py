@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mlauvv.plugins.landing.geometry import StereoRig
+from mlauvv.framework.core.stereo_geometry import StereoRig
 
 
 @dataclass(frozen=True)

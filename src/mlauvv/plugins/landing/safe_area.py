@@ -15,8 +15,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from mlauvv.errors import ConfigError
-from mlauvv.framework.base import Algorithm
-from mlauvv.plugins.landing.geometry import StereoRig, attitude_matrix
+from mlauvv.framework.core.base import Algorithm
+from mlauvv.framework.core.stereo_geometry import StereoRig, attitude_matrix
 from mlauvv.plugins.landing.plane import plane_residual_m, plane_slope_deg, ransac_plane
 from mlauvv.plugins.landing.stereo import Box, ZnccStereo, check_pair
 

@@ -13,8 +13,8 @@ import cv2
 import numpy as np
 
 from mlauvv.errors import ConfigError, InputError
-from mlauvv.framework.base import Algorithm
-from mlauvv.plugins.landing.geometry import StereoRig
+from mlauvv.framework.core.base import Algorithm
+from mlauvv.framework.core.stereo_geometry import StereoRig
 from mlauvv.plugins.landing.stereo import (
     Box,
     StereoEstimate,

@@ -23,7 +23,8 @@ import cv2
 import numpy as np
 
 from mlauvv.errors import ConfigError, InputError
-from mlauvv.framework.base import Algorithm
+from mlauvv.framework.core.base import Algorithm
+from mlauvv.framework.core.stereo_geometry import StereoRig
 from mlauvv.plugins.landing.distance import (
     Box,
     StereoEstimate,
@@ -32,7 +33,6 @@ from mlauvv.plugins.landing.distance import (
     check_pair,
     distance_from_matches,
 )
-from mlauvv.plugins.landing.geometry import StereoRig
 
 __all__ = [  # the distance contract is re-exported: callers import it from here
     "Box",

@@ -30,8 +30,8 @@ import cv2
 import numpy as np
 
 from mlauvv.errors import ConfigError, InputError
-from mlauvv.framework.base import Algorithm
-from mlauvv.framework.types import as_gray
+from mlauvv.framework.core.base import Algorithm
+from mlauvv.framework.core.types import as_gray
 from mlauvv.plugins.landing.stereo import Box, check_box
 
 NORMS = ("l1", "l2")

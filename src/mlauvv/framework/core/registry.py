@@ -16,7 +16,7 @@ from typing import Any, Generic, TypeVar
 import pluggy
 
 from mlauvv.errors import ConfigError, PluginError, UnknownPluginError
-from mlauvv.framework.hookspecs import PROJECT, MlauvvSpec
+from mlauvv.framework.core.hookspecs import PROJECT, MlauvvSpec
 
 T = TypeVar("T")
 

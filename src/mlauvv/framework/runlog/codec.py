@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from mlauvv.framework.types import Measurement
+from mlauvv.framework.core.types import Measurement
 
 
 def _num(x: Any) -> float | str | None:

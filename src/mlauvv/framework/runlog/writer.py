@@ -1,11 +1,11 @@
 """MCAP run files: :class:`RunWriter` records a flight frame by frame, :func:`read_run` reads it.
 
-Topics and schemas are in :mod:`mlauvv.framework.topics`. The writer puts the ``mlauvv``
+Topics and schemas are in :mod:`mlauvv.framework.runlog.topics`. The writer puts the ``mlauvv``
 metadata record first, so a file killed midway still says what it is; messages go into
 compressed chunks of about ``chunk_size`` bytes and the file is flushed after every frame, so
 such a file reads back up to its last complete chunk (with a warning). Every number that a
 measurement or the fuser's belief holds is written as JSON with Python's shortest round-trip
-float repr, so :func:`read_run` rebuilds the :class:`~mlauvv.framework.types.Measurement`
+float repr, so :func:`read_run` rebuilds the :class:`~mlauvv.framework.core.types.Measurement`
 objects bit for bit and replaying them reproduces the logged estimates exactly.
 """
 
@@ -22,9 +22,10 @@ import numpy as np
 from mcap.writer import CompressionType, Writer
 
 from mlauvv.errors import RecordingError
-from mlauvv.framework import topics as T
-from mlauvv.framework.navigator import Step
-from mlauvv.framework.runcodec import (
+from mlauvv.framework.core.steps import Step
+from mlauvv.framework.core.types import Frame, FrameRecord
+from mlauvv.framework.runlog import topics as T
+from mlauvv.framework.runlog.codec import (
     _mat,
     _num,
     _vec,
@@ -32,15 +33,13 @@ from mlauvv.framework.runcodec import (
     encode_measurement,
     jsonable,
 )
-from mlauvv.framework.runreader import (
+from mlauvv.framework.runlog.reader import (
     MCAP_MAGIC,
     START_METADATA,
     RecordingWarning,
     RunData,
     read_run,
-    refuse_run,
 )
-from mlauvv.framework.types import Frame, FrameRecord
 
 __all__ = [
     "MCAP_MAGIC",
@@ -52,7 +51,6 @@ __all__ = [
     "jsonable",
     "package_versions",
     "read_run",
-    "refuse_run",
     "run_metadata",
 ]
 
@@ -70,7 +68,7 @@ def package_versions() -> dict[str, str]:
 
 
 def run_metadata(navigator: Any, flight: Any = None, *, seed: int, **extra: Any) -> dict:
-    """The metadata a replay needs, read off a :class:`~mlauvv.framework.navigator.Navigator`.
+    """The metadata a replay needs, read off a :class:`~mlauvv.framework.navigation.navigator.Navigator`.
 
     Holds the fuser's name and parameters, the seed of the rng given to ``navigator.run``, the
     navigator config (``init_sigma_m``...), VO and chooser; ``extra`` adds anything else
@@ -164,7 +162,7 @@ class RunWriter:
         self.jpeg_quality = int(jpeg_quality)
         self.max_particles = int(max_particles)
         crs = (self.metadata.get("flight") or {}).get("crs")
-        from mlauvv.datasets.utm import parse_utm_epsg
+        from mlauvv.framework.core.utm import parse_utm_epsg
 
         self._utm = parse_utm_epsg(crs)
         origin = self.metadata.get("local_origin")
@@ -365,7 +363,7 @@ class RunWriter:
             o.x, o.y, o.z, o.w = qx, qy, qz, qw
             self._proto(pose_t.topic, t_ns, pose)
             if self._utm is not None:
-                from mlauvv.framework.latlon import utm_to_latlon
+                from mlauvv.framework.core.latlon import utm_to_latlon
 
                 lat, lon = utm_to_latlon(pos[0], pos[1], zone=self._utm[0], north=self._utm[1])
                 loc = LocationFix(

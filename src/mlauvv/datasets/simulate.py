@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from mlauvv.errors import ConfigError
-from mlauvv.framework.types import Measurement
+from mlauvv.framework.core.types import Measurement
 
 
 @dataclass(frozen=True)

@@ -3,24 +3,13 @@
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 import numpy as np
 
-from mlauvv.framework.registry import Registries
-from mlauvv.framework.types import Frame
-
-
-@dataclass(frozen=True)
-class Choice:
-    """A selector's decision for one frame."""
-
-    pipeline: str
-    features: np.ndarray | None = None
-    feature_names: tuple[str, ...] = ()
-    probabilities: dict[str, float] = field(default_factory=dict)
-    runtime_ms: float = 0.0
+from mlauvv.framework.core.registry import Registries
+from mlauvv.framework.core.steps import Choice
+from mlauvv.framework.core.types import Frame
 
 
 class PipelineChooser(Protocol):

@@ -8,7 +8,7 @@ record :data:`METADATA_NAME`.
 
 from __future__ import annotations
 
-from mlauvv.framework.topics import JsonTopic
+from mlauvv.framework.runlog.topics import JsonTopic
 
 RUN_FORMAT = "mlauvv-landing-run"
 RUN_VERSION = 1

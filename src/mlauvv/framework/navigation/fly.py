@@ -16,8 +16,10 @@ from typing import Any
 import numpy as np
 
 from mlauvv.errors import ConfigError, DataError
-from mlauvv.framework.metrics import ErrorStats
-from mlauvv.framework.navigator import (
+from mlauvv.framework.core.metrics import ErrorStats
+from mlauvv.framework.core.registry import registries
+from mlauvv.framework.core.types import Flight, Measurement
+from mlauvv.framework.navigation.navigator import (
     CHI2_2DOF_999,
     Fault,
     Navigator,
@@ -27,8 +29,6 @@ from mlauvv.framework.navigator import (
     innovation_gate,
     ungate,
 )
-from mlauvv.framework.registry import registries
-from mlauvv.framework.types import Flight, Measurement
 
 
 @dataclass
@@ -97,7 +97,7 @@ def refuse(
 
     The windows of the fixes were set by the filter that flew; this only changes how the same
     measurements are fused, as ``mlauvv replay`` does from a file. Fixes are re-gated against
-    the new filter's own prediction (see :func:`~mlauvv.framework.navigator.innovation_gate`).
+    the new filter's own prediction (see :func:`~mlauvv.framework.navigation.navigator.innovation_gate`).
     """
     if log.start is None or not log.fixes:
         raise DataError("re-fusion: the run has no frames")
@@ -126,7 +126,7 @@ def refuse_measurements(
 ) -> np.ndarray:
     """``(N, 2)`` estimates of fuser ``fuser(**params)`` fed the navigator's way.
 
-    Same order of calls as :class:`~mlauvv.framework.navigator.Navigator` (initialize; per
+    Same order of calls as :class:`~mlauvv.framework.navigation.navigator.Navigator` (initialize; per
     frame predict, estimate, gate, update, estimate), so the same parameters and seed give the
     flown estimates bit for bit.
     """
@@ -334,7 +334,7 @@ def run_fly(
     nav = make_navigator(chooser, config)
     if record is None:
         return _fly(nav, flight, config, None, progress)
-    from mlauvv.framework.recording import RunWriter, run_metadata
+    from mlauvv.framework.runlog.writer import RunWriter, run_metadata
 
     md = run_metadata(nav, flight, seed=config.seed, **(metadata or {}))
     with RunWriter(record, metadata=md) as writer:

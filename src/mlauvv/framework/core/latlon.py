@@ -1,4 +1,4 @@
-"""UTM -> WGS84 latitude/longitude (inverse of :func:`mlauvv.datasets.utm.latlon_to_utm`).
+"""UTM -> WGS84 latitude/longitude (inverse of :func:`mlauvv.framework.core.utm.latlon_to_utm`).
 
 Krüger's series in the third flattening ``n`` to order n^6 (Karney 2011, "Transverse Mercator
 with an accuracy of a few nanometres", eq. 36 for the beta coefficients, eqs. 19-21 for the
@@ -11,9 +11,10 @@ import math
 
 import numpy as np
 
-# The ellipsoid and projection constants of the forward transform, so the pair stays inverse.
-from mlauvv.datasets.utm import _E0, _F, _K0, _N, _N0_SOUTH, _RECT
 from mlauvv.errors import InputError
+
+# The ellipsoid and projection constants of the forward transform, so the pair stays inverse.
+from mlauvv.framework.core.utm import _E0, _F, _K0, _N, _N0_SOUTH, _RECT
 
 _E2 = _F * (2.0 - _F)
 _E = math.sqrt(_E2)

@@ -306,21 +306,21 @@ class ReferenceMap:
         cls, image_path: str | Path, world_path: str | Path | None = None, crs: str | None = None
     ) -> ReferenceMap:
         """Read an image and its world file (``.jgw``, ``.pgw``, ``.tfw``, ``.wld``...)."""
-        from mlauvv.framework.georef import read_world_filed_reference
+        from mlauvv.framework.core.georef import read_world_filed_reference
 
         return read_world_filed_reference(image_path, world_path, crs)
 
     @classmethod
     def from_geotiff(cls, path: str | Path) -> ReferenceMap:
         """Read a GeoTIFF whose tags hold an affine georeference."""
-        from mlauvv.framework.georef import read_geotiff_reference
+        from mlauvv.framework.core.georef import read_geotiff_reference
 
         return read_geotiff_reference(path)
 
     @classmethod
     def from_file(cls, path: str | Path, crs: str | None = None) -> ReferenceMap:
         """Read a world-filed image or a GeoTIFF, whichever ``path`` is."""
-        from mlauvv.framework.georef import read_reference
+        from mlauvv.framework.core.georef import read_reference
 
         return read_reference(path, crs=crs)
 

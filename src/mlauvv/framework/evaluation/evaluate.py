@@ -7,7 +7,7 @@ split into batches of frames that run serially, on a local ``ProcessPoolExecutor
 cluster; rows are put back in (frame, pipeline) order, so the table is identical whatever the
 parallelism (except ``runtime_ms``, a wall-clock measurement).
 
-Workers re-open the flight from a picklable :mod:`~mlauvv.framework.flightsource` and keep it,
+Workers re-open the flight from a picklable :mod:`~mlauvv.datasets.flightsource` and keep it,
 with the resolved pipelines and their cached reference edges, for all their batches.
 """
 
@@ -25,12 +25,12 @@ from typing import Any
 
 import numpy as np
 
+from mlauvv.datasets.flightsource import FlightSource, source_of
 from mlauvv.errors import ConfigError, DataError
-from mlauvv.framework.flightsource import FlightSource, source_of
-from mlauvv.framework.localize import DEFAULT_WINDOW_M, frame_priors
-from mlauvv.framework.performance import PerformanceTable
-from mlauvv.framework.pipeline import Pipeline, expand_pipelines
-from mlauvv.framework.types import Flight, FrameRecord
+from mlauvv.framework.core.types import Flight, FrameRecord
+from mlauvv.framework.evaluation.localize import DEFAULT_WINDOW_M, frame_priors
+from mlauvv.framework.evaluation.performance import PerformanceTable
+from mlauvv.framework.evaluation.pipeline import Pipeline, expand_pipelines
 
 DEFAULT_PRIOR_OFFSET_M = 20.0
 DASK_MIN_BATCH = 8

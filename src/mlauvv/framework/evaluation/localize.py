@@ -3,7 +3,7 @@
 Steps of :func:`locate` (``Pipeline.locate`` calls it):
 
 1. **Geometry**: the gray frame is rotated north-up and rescaled to the reference GSD with
-   :func:`mlauvv.framework.geometry.warp_north_up`, from the frame's heading and altitude
+   :func:`mlauvv.framework.core.geometry.warp_north_up`, from the frame's heading and altitude
    priors (both required). The corners a rotation leaves empty are filled with the mean of the
    frame so that they add no strong edges, and edges within ``border_px`` of them are dropped.
 2. **Edges**: the pipeline's filter then edge extractor run on the warped frame, and once per
@@ -32,11 +32,11 @@ import cv2
 import numpy as np
 
 from mlauvv.errors import ConfigError, GeoreferenceError, InputError
-from mlauvv.framework.geometry import north_up_matrix, warp_north_up
-from mlauvv.framework.types import Frame, FrameRecord, Measurement, ReferenceMap
+from mlauvv.framework.core.geometry import north_up_matrix, warp_north_up
+from mlauvv.framework.core.types import Frame, FrameRecord, Measurement, ReferenceMap
 
 if TYPE_CHECKING:
-    from mlauvv.framework.pipeline import Pipeline
+    from mlauvv.framework.evaluation.pipeline import Pipeline
 
 DEFAULT_WINDOW_M = 200.0
 """Default side of the search window in metres (400 px of a 0.5 m/px reference)."""

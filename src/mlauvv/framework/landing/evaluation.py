@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from mlauvv.datasets.synthetic_stereo import StereoDescent, target_box_in_view
-from mlauvv.plugins.landing.geometry import attitude_matrix
+from mlauvv.framework.core.stereo_geometry import attitude_matrix
 from mlauvv.plugins.landing.stereo import Box
 from mlauvv.plugins.landing.tracker import KnnTracker, TrackResult, inside_boxes
 

@@ -21,11 +21,11 @@ from typing import Any
 import numpy as np
 
 from mlauvv.errors import ConfigError, DataError, RecordingError
-from mlauvv.framework.registry import registries
-from mlauvv.plugins.landing.evaluation import iou
-from mlauvv.plugins.landing.geometry import StereoRig
-from mlauvv.plugins.landing.sequence import finite_or_none
-from mlauvv.plugins.landing.topics import (
+from mlauvv.framework.core.registry import registries
+from mlauvv.framework.core.stereo_geometry import StereoRig
+from mlauvv.framework.landing.evaluation import iou
+from mlauvv.framework.landing.sequence import finite_or_none
+from mlauvv.framework.runlog.landing_topics import (
     DISTANCE,
     LANDING_TOPICS,
     METADATA_NAME,

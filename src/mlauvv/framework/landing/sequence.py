@@ -19,8 +19,8 @@ from pathlib import Path
 import numpy as np
 
 from mlauvv.errors import ConfigError, DataError
-from mlauvv.framework.types import CameraIntrinsics
-from mlauvv.plugins.landing.geometry import attitude_matrix, pixel_rays, project
+from mlauvv.framework.core.stereo_geometry import attitude_matrix, pixel_rays, project
+from mlauvv.framework.core.types import CameraIntrinsics
 
 SYNTHETIC_KEYS = {
     "seed": ("seed", int),

@@ -1,6 +1,6 @@
 """Picklable descriptions of where a flight comes from, so that worker processes can re-open it.
 
-A :class:`~mlauvv.framework.types.Flight` holds a loader closure and is not meant to travel
+A :class:`~mlauvv.framework.core.types.Flight` holds a loader closure and is not meant to travel
 between processes; a *flight source* is a small frozen dataclass that does (local process pools
 and Dask pickle it internally to ship tasks; no user ever loads such a pickle). Workers use the
 re-opened flight only for its pixel loader and reference: the frame records themselves travel
@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any, Protocol, runtime_checkable
 
 from mlauvv.errors import ConfigError
-from mlauvv.framework.types import Flight
+from mlauvv.framework.core.types import Flight
 
 
 @runtime_checkable

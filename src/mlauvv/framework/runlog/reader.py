@@ -1,4 +1,4 @@
-"""Reading mlauvv MCAP runs back (:func:`read_run`) and re-fusing them (:func:`refuse_run`).
+"""Reading mlauvv MCAP runs back (:func:`read_run`) (re-fusing them is :mod:`mlauvv.framework.navigation.replay`).
 
 The file is read record by record with ``mcap``'s stream reader, validating chunk CRCs, so a
 run killed midway, or damaged, yields every frame before the damage (with a
@@ -18,11 +18,11 @@ import numpy as np
 from mcap.records import Channel, Footer, Message, Metadata
 from mcap.stream_reader import StreamReader
 
-from mlauvv.errors import DataError, RecordingError
-from mlauvv.framework import topics as T
-from mlauvv.framework.navigator import Choice, Fault, Step
-from mlauvv.framework.runcodec import _unmat, _unnum, _unvec, decode_measurement
-from mlauvv.framework.types import Measurement
+from mlauvv.errors import RecordingError
+from mlauvv.framework.core.steps import Choice, Fault, Step
+from mlauvv.framework.core.types import Measurement
+from mlauvv.framework.runlog import topics as T
+from mlauvv.framework.runlog.codec import _unmat, _unnum, _unvec, decode_measurement
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 START_METADATA = "mlauvv.start"
@@ -106,49 +106,6 @@ class RunData:
                 faults=faults.get(self.frames[i], []),
                 vo_raw=self.vo_raw[i],
             )
-
-    def flight_log(self):
-        """A :class:`~mlauvv.framework.flyrun.FlightLog` as ``fly`` would have kept it."""
-        from mlauvv.framework.flyrun import FlightLog
-
-        log = FlightLog()
-        log.start = None if self.start is None else self.start.copy()
-        for s in self.steps():
-            log.add(s)
-        return log
-
-
-def refuse_run(
-    run: RunData,
-    *,
-    fuser: str | None = None,
-    params: dict[str, Any] | None = None,
-    seed: int | None = None,
-    gate_chi2: float | str | None = "logged",
-) -> np.ndarray:
-    """Fuse the logged measurements again: ``(N, 2)`` estimates.
-
-    Defaults are the logged fuser, parameters, seed and innovation gate, which reproduce
-    ``run.estimate`` exactly; ``params`` override single parameters of the logged ones (when
-    ``fuser`` names another fuser, only ``params`` are used); ``gate_chi2=None`` fuses every
-    fix the pipelines made, a number re-gates them against the new filter's prediction.
-    """
-    from mlauvv.framework.flyrun import refuse
-
-    if len(run) == 0:
-        raise DataError(f"replay {run.path}: the run has no complete frame to replay")
-    if run.start is None:
-        raise RecordingError(f"replay {run.path}: the run records no start position")
-    name = fuser or run.fuser_name
-    base = run.fuser_params if name == run.fuser_name else {}
-    return refuse(
-        run.flight_log(),
-        fuser=name,
-        params={**base, **(params or {})},
-        seed=run.seed if seed is None else int(seed),
-        init_sigma_m=run.init_sigma_m,
-        gate_chi2=run.gate_chi2 if gate_chi2 == "logged" else gate_chi2,
-    )
 
 
 def _scan(path: Path, handle) -> tuple[bool, str]:

@@ -22,7 +22,7 @@ from typing import TYPE_CHECKING
 import pluggy
 
 if TYPE_CHECKING:
-    from mlauvv.framework.registry import Registrar
+    from mlauvv.framework.core.registry import Registrar
 
 PROJECT = "mlauvv"
 hookspec = pluggy.HookspecMarker(PROJECT)

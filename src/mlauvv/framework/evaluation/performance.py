@@ -18,7 +18,7 @@ reason     str     why not, when invalid
 
 Saved as CSV (UTF-8, header row with these names, any column order on read; NaN written as
 ``nan``; bools as ``true``/``false``; floats with enough digits to round-trip exactly).
-``evaluate_flight`` (in :mod:`mlauvv.framework.evaluate`) fills the table.
+``evaluate_flight`` (in :mod:`mlauvv.framework.evaluation.evaluate`) fills the table.
 """
 
 from __future__ import annotations
@@ -304,7 +304,7 @@ class ClassSummary:
 
 def class_summary(table: PerformanceTable, classes: Sequence[str] | None = None) -> ClassSummary:
     """Summarise ``table`` per pipeline and land-cover class (unlabelled rows: class ``""``)."""
-    from mlauvv.framework.types import LAND_COVER_CLASSES
+    from mlauvv.framework.core.types import LAND_COVER_CLASSES
 
     labels = table["label"].astype(str)
     present = list(dict.fromkeys(labels.tolist()))
@@ -333,12 +333,3 @@ def class_summary(table: PerformanceTable, classes: Sequence[str] | None = None)
     frames = table["frame"]
     per_class = {c: len(set(frames[labels == c].tolist())) for c in classes}
     return ClassSummary(pipes, list(classes), acc, inv, per_class, mean_e, med_e, mean_t, n_inv)
-
-
-def __getattr__(name: str) -> Any:
-    # evaluate_flight lives in framework.evaluate (it imports this module); offer it here too.
-    if name == "evaluate_flight":
-        from mlauvv.framework.evaluate import evaluate_flight
-
-        return evaluate_flight
-    raise AttributeError(name)

@@ -17,8 +17,12 @@ from typing import Any
 import numpy as np
 
 from mlauvv.errors import ConfigError, DataError
-from mlauvv.framework.choosers import Choice, FixedChooser, PipelineChooser, SelectorChooser
-from mlauvv.framework.gating import (
+from mlauvv.framework.core.registry import Registries, registries
+from mlauvv.framework.core.steps import Choice, Fault, Step
+from mlauvv.framework.core.types import Flight, Frame, Measurement, ReferenceMap
+from mlauvv.framework.evaluation.pipeline import Pipeline
+from mlauvv.framework.navigation.choosers import FixedChooser, PipelineChooser, SelectorChooser
+from mlauvv.framework.navigation.gating import (
     CHI2_2DOF_999,
     GATE_PREFIX,
     RELOCALIZE_PREFIX,
@@ -26,9 +30,6 @@ from mlauvv.framework.gating import (
     innovation_gate,
     ungate,
 )
-from mlauvv.framework.pipeline import Pipeline
-from mlauvv.framework.registry import Registries, registries
-from mlauvv.framework.types import Flight, Frame, Measurement, ReferenceMap
 
 __all__ = [
     "CHI2_2DOF_999",
@@ -46,39 +47,6 @@ __all__ = [
     "innovation_gate",
     "ungate",
 ]
-
-
-@dataclass(frozen=True)
-class Fault:
-    """A contained plugin failure."""
-
-    frame: int
-    stage: str
-    plugin: str
-    error: str
-
-
-@dataclass
-class Step:
-    """Everything the navigator knows after one frame (what the recorder logs)."""
-
-    frame: int
-    name: str
-    timestamp: float
-    truth: np.ndarray | None
-    choice: Choice
-    fix: Measurement
-    vo: Measurement | None
-    prediction: np.ndarray
-    estimate: np.ndarray
-    covariance: np.ndarray
-    ess: float
-    fusion_status: str
-    stage_ms: dict[str, float]
-    faults: list[Fault]
-    image: np.ndarray | None = None
-    vo_raw: Measurement | None = None
-    """The VO plugin's own output when ``vo`` is a coasting substitute for it (else None)."""
 
 
 @dataclass
@@ -348,7 +316,7 @@ class Navigator:
     def _lost(self, misses: int, covariance: np.ndarray) -> bool:
         if self.config.relocalize_after is None or misses < self.config.relocalize_after:
             return False
-        from mlauvv.framework.localize import DEFAULT_WINDOW_M
+        from mlauvv.framework.evaluation.localize import DEFAULT_WINDOW_M
 
         window = self.config.window_m or DEFAULT_WINDOW_M
         sigma = float(np.sqrt(max(np.linalg.eigvalsh(covariance).max(), 0.0)))

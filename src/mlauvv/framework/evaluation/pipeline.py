@@ -11,11 +11,11 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 from mlauvv.errors import ConfigError
-from mlauvv.framework.registry import Registries, registries
+from mlauvv.framework.core.registry import Registries, registries
 
 if TYPE_CHECKING:
-    from mlauvv.framework.localize import LocateParams
-    from mlauvv.framework.types import Frame, Measurement, ReferenceMap
+    from mlauvv.framework.core.types import Frame, Measurement, ReferenceMap
+    from mlauvv.framework.evaluation.localize import LocateParams
 
 PIPELINE_SPACES = ("filters", "edges", "matchers")
 
@@ -114,12 +114,12 @@ class Pipeline:
         window_m: float | None = None,
         params: LocateParams | None = None,
     ) -> Measurement:
-        """Absolute fix of ``frame`` on ``reference``; see :func:`mlauvv.framework.localize.locate`.
+        """Absolute fix of ``frame`` on ``reference``; see :func:`mlauvv.framework.evaluation.localize.locate`.
 
         ``prior`` is ``(easting, northing)`` or None (whole reference); ``window_m`` the side of
-        the search window in metres (default :data:`~mlauvv.framework.localize.DEFAULT_WINDOW_M`).
+        the search window in metres (default :data:`~mlauvv.framework.evaluation.localize.DEFAULT_WINDOW_M`).
         """
-        from mlauvv.framework.localize import DEFAULT_WINDOW_M, locate
+        from mlauvv.framework.evaluation.localize import DEFAULT_WINDOW_M, locate
 
         return locate(
             self,

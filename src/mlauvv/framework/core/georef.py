@@ -8,8 +8,8 @@ from pathlib import Path
 import numpy as np
 
 from mlauvv.errors import GeoreferenceError, ImageReadError
-from mlauvv.framework.imageio import read_image
-from mlauvv.framework.types import ReferenceMap
+from mlauvv.framework.core.imageio import read_image
+from mlauvv.framework.core.types import ReferenceMap
 
 WORLD_SUFFIXES = {
     ".jpg": (".jgw", ".jpgw", ".wld"),

@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from mlauvv.framework.types import Measurement
+from mlauvv.framework.core.types import Measurement
 
 GATE_PREFIX = "gated: innovation"
 RELOCALIZE_PREFIX = "relocalisation"

@@ -1,0 +1,56 @@
+"""What the navigation loop produces per frame: the chooser's decision, contained faults, steps.
+
+Plain data, shared by the navigator that makes them and the run log that writes and reads them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from mlauvv.framework.core.types import Measurement
+
+
+@dataclass(frozen=True)
+class Choice:
+    """A selector's decision for one frame."""
+
+    pipeline: str
+    features: np.ndarray | None = None
+    feature_names: tuple[str, ...] = ()
+    probabilities: dict[str, float] = field(default_factory=dict)
+    runtime_ms: float = 0.0
+
+
+@dataclass(frozen=True)
+class Fault:
+    """A contained plugin failure."""
+
+    frame: int
+    stage: str
+    plugin: str
+    error: str
+
+
+@dataclass
+class Step:
+    """Everything the navigator knows after one frame (what the recorder logs)."""
+
+    frame: int
+    name: str
+    timestamp: float
+    truth: np.ndarray | None
+    choice: Choice
+    fix: Measurement
+    vo: Measurement | None
+    prediction: np.ndarray
+    estimate: np.ndarray
+    covariance: np.ndarray
+    ess: float
+    fusion_status: str
+    stage_ms: dict[str, float]
+    faults: list[Fault]
+    image: np.ndarray | None = None
+    vo_raw: Measurement | None = None
+    """The VO plugin's own output when ``vo`` is a coasting substitute for it (else None)."""
