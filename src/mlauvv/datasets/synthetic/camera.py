@@ -13,14 +13,17 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
 
-from mlauvv.datasets.synthetic.world import WorldRaster
 from mlauvv.errors import ConfigError
 from mlauvv.framework.core.geometry import image_to_ground
 from mlauvv.framework.core.types import CameraIntrinsics
+
+if TYPE_CHECKING:  # world.py imports this module (footprints): the raster is only a type here
+    from mlauvv.datasets.synthetic.world import WorldRaster
 
 _DETAIL_GSD = 0.08  # m/px of the detail textures
 _DETAIL_SIZES = (256, 199)  # tile sizes (px); co-prime so the sum repeats only every ~4 km

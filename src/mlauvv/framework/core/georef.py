@@ -2,14 +2,131 @@
 
 from __future__ import annotations
 
+import math
 import re
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
-from mlauvv.errors import GeoreferenceError, ImageReadError
-from mlauvv.framework.core.imageio import read_image
-from mlauvv.framework.core.types import ReferenceMap
+from mlauvv.errors import GeoreferenceError, ImageReadError, InputError
+from mlauvv.framework.core.imageio import as_gray, read_image
+
+
+@dataclass(frozen=True, eq=False)
+class ReferenceMap:
+    """A georeferenced reference image (orthophoto) with an affine pixel -> map transform.
+
+    ``transform`` holds the six world-file parameters ``(A, D, B, E, C, F)`` in world-file
+    order, so that for a pixel centre ``(col, row)``::
+
+        easting  = A * col + B * row + C
+        northing = D * col + E * row + F
+
+    ``image`` is uint8 ``(H, W)`` or ``(H, W, 3)`` BGR; ``valid`` is an optional bool mask
+    of the same ``(H, W)`` that is False where the image holds no data.
+    """
+
+    image: np.ndarray
+    transform: tuple[float, float, float, float, float, float]
+    crs: str | None = None
+    valid: np.ndarray | None = None
+    source: str | None = None
+
+    def __post_init__(self) -> None:
+        as_gray(self.image, name=f"reference {self.source or ''}".strip())
+        t = tuple(float(v) for v in self.transform)
+        if len(t) != 6 or not all(math.isfinite(v) for v in t):
+            raise GeoreferenceError(
+                f"reference {self.source or ''}: transform must be 6 finite numbers, got {t}",
+                path=self.source,
+            )
+        a, d, b, e, _, _ = t
+        if abs(a * e - b * d) < 1e-12:
+            raise GeoreferenceError(
+                f"reference {self.source or ''}: singular georeference (zero pixel size)",
+                path=self.source,
+            )
+        object.__setattr__(self, "transform", t)
+        if self.valid is not None and self.valid.shape != self.image.shape[:2]:
+            raise InputError("reference: valid mask shape differs from the image")
+
+    @property
+    def gray(self) -> np.ndarray:
+        return as_gray(self.image)
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.image.shape[:2]
+
+    @property
+    def matrix(self) -> np.ndarray:
+        """3x3 homogeneous matrix mapping ``(col, row, 1)`` to ``(easting, northing, 1)``."""
+        a, d, b, e, c, f = self.transform
+        return np.array([[a, b, c], [d, e, f], [0.0, 0.0, 1.0]])
+
+    @property
+    def gsd(self) -> float:
+        """Mean ground size of a pixel (m/px)."""
+        a, d, b, e, _, _ = self.transform
+        return float(math.sqrt(abs(a * e - b * d)))
+
+    @property
+    def is_north_up(self) -> bool:
+        a, d, b, e, _, _ = self.transform
+        return abs(b) < 1e-9 * abs(a) and abs(d) < 1e-9 * abs(a) and a > 0 and e < 0
+
+    def pixel_to_map(self, col: Any, row: Any) -> tuple[np.ndarray, np.ndarray]:
+        """Map metres of pixel centres; accepts scalars or arrays."""
+        a, d, b, e, c, f = self.transform
+        col, row = np.asarray(col, dtype=float), np.asarray(row, dtype=float)
+        return a * col + b * row + c, d * col + e * row + f
+
+    def map_to_pixel(self, easting: Any, northing: Any) -> tuple[np.ndarray, np.ndarray]:
+        """Pixel ``(col, row)`` (fractional) of map coordinates; accepts scalars or arrays."""
+        a, d, b, e, c, f = self.transform
+        det = a * e - b * d
+        x = np.asarray(easting, dtype=float) - c
+        y = np.asarray(northing, dtype=float) - f
+        return (e * x - b * y) / det, (-d * x + a * y) / det
+
+    def extent(self) -> tuple[float, float, float, float]:
+        """``(min_e, min_n, max_e, max_n)`` of the image's outer pixel edges."""
+        h, w = self.shape
+        cols = np.array([-0.5, w - 0.5, w - 0.5, -0.5])
+        rows = np.array([-0.5, -0.5, h - 0.5, h - 0.5])
+        e, n = self.pixel_to_map(cols, rows)
+        return float(e.min()), float(n.min()), float(e.max()), float(n.max())
+
+    def contains(self, easting: Any, northing: Any) -> np.ndarray:
+        """Bool array: does each point fall on a (valid) pixel of the image?"""
+        col, row = self.map_to_pixel(easting, northing)
+        h, w = self.shape
+        inside = (col >= -0.5) & (col < w - 0.5) & (row >= -0.5) & (row < h - 0.5)
+        if self.valid is not None:
+            ci = np.clip(np.rint(col).astype(int), 0, w - 1)
+            ri = np.clip(np.rint(row).astype(int), 0, h - 1)
+            inside = inside & self.valid[ri, ci]
+        return inside
+
+    @classmethod
+    def from_world_file(
+        cls, image_path: str | Path, world_path: str | Path | None = None, crs: str | None = None
+    ) -> ReferenceMap:
+        """Read an image and its world file (``.jgw``, ``.pgw``, ``.tfw``, ``.wld``...)."""
+        return read_world_filed_reference(image_path, world_path, crs)
+
+    @classmethod
+    def from_geotiff(cls, path: str | Path) -> ReferenceMap:
+        """Read a GeoTIFF whose tags hold an affine georeference."""
+        return read_geotiff_reference(path)
+
+    @classmethod
+    def from_file(cls, path: str | Path, crs: str | None = None) -> ReferenceMap:
+        """Read a world-filed image or a GeoTIFF, whichever ``path`` is."""
+        return read_reference(path, crs=crs)
+
 
 WORLD_SUFFIXES = {
     ".jpg": (".jgw", ".jpgw", ".wld"),

@@ -8,9 +8,31 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from mlauvv.errors import ImageReadError
+from mlauvv.errors import ImageReadError, InputError
 
 IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".tif", ".tiff", ".bmp", ".pgm", ".ppm")
+
+
+def as_gray(image: np.ndarray, *, name: str = "image") -> np.ndarray:
+    """Return a ``(H, W)`` uint8 gray view/copy of a gray or BGR uint8 image.
+
+    Raises :class:`InputError` naming ``name`` for any other dtype or shape.
+    """
+    if not isinstance(image, np.ndarray):
+        raise InputError(f"{name}: expected a numpy array, got {type(image).__name__}")
+    if image.dtype != np.uint8:
+        raise InputError(f"{name}: expected dtype uint8, got {image.dtype}")
+    if image.ndim == 2:
+        out = image
+    elif image.ndim == 3 and image.shape[2] == 3:
+        out = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
+    elif image.ndim == 3 and image.shape[2] == 1:
+        out = image[:, :, 0]
+    else:
+        raise InputError(f"{name}: expected shape (H, W) or (H, W, 3), got {image.shape}")
+    if out.shape[0] < 1 or out.shape[1] < 1:
+        raise InputError(f"{name}: empty image of shape {image.shape}")
+    return out
 
 
 def read_image(path: str | Path, *, gray: bool = False) -> np.ndarray:

@@ -17,39 +17,18 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field, replace
-from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
 
-from mlauvv.errors import GeoreferenceError, InputError
+from mlauvv.errors import InputError
+
+# Re-exported: they live beside their readers (imageio, georef) so that core has no circle.
+from mlauvv.framework.core.georef import ReferenceMap
+from mlauvv.framework.core.imageio import as_gray
 
 LAND_COVER_CLASSES: tuple[str, ...] = ("building", "crossroad", "road", "smooth")
 """The papers' land-cover classes, in their precedence order (building wins over crossroad...)."""
-
-
-def as_gray(image: np.ndarray, *, name: str = "image") -> np.ndarray:
-    """Return a ``(H, W)`` uint8 gray view/copy of a gray or BGR uint8 image.
-
-    Raises :class:`InputError` naming ``name`` for any other dtype or shape.
-    """
-    if not isinstance(image, np.ndarray):
-        raise InputError(f"{name}: expected a numpy array, got {type(image).__name__}")
-    if image.dtype != np.uint8:
-        raise InputError(f"{name}: expected dtype uint8, got {image.dtype}")
-    if image.ndim == 2:
-        out = image
-    elif image.ndim == 3 and image.shape[2] == 3:
-        import cv2
-
-        out = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
-    elif image.ndim == 3 and image.shape[2] == 1:
-        out = image[:, :, 0]
-    else:
-        raise InputError(f"{name}: expected shape (H, W) or (H, W, 3), got {image.shape}")
-    if out.shape[0] < 1 or out.shape[1] < 1:
-        raise InputError(f"{name}: empty image of shape {image.shape}")
-    return out
 
 
 @dataclass(frozen=True)
@@ -203,126 +182,6 @@ class Frame:
     def gsd(self) -> float:
         """Ground sampling distance of this frame (m/px), from altitude and intrinsics."""
         return self.record.camera.gsd(self.record.altitude)
-
-
-@dataclass(frozen=True, eq=False)
-class ReferenceMap:
-    """A georeferenced reference image (orthophoto) with an affine pixel -> map transform.
-
-    ``transform`` holds the six world-file parameters ``(A, D, B, E, C, F)`` in world-file
-    order, so that for a pixel centre ``(col, row)``::
-
-        easting  = A * col + B * row + C
-        northing = D * col + E * row + F
-
-    ``image`` is uint8 ``(H, W)`` or ``(H, W, 3)`` BGR; ``valid`` is an optional bool mask
-    of the same ``(H, W)`` that is False where the image holds no data.
-    """
-
-    image: np.ndarray
-    transform: tuple[float, float, float, float, float, float]
-    crs: str | None = None
-    valid: np.ndarray | None = None
-    source: str | None = None
-
-    def __post_init__(self) -> None:
-        as_gray(self.image, name=f"reference {self.source or ''}".strip())
-        t = tuple(float(v) for v in self.transform)
-        if len(t) != 6 or not all(math.isfinite(v) for v in t):
-            raise GeoreferenceError(
-                f"reference {self.source or ''}: transform must be 6 finite numbers, got {t}",
-                path=self.source,
-            )
-        a, d, b, e, _, _ = t
-        if abs(a * e - b * d) < 1e-12:
-            raise GeoreferenceError(
-                f"reference {self.source or ''}: singular georeference (zero pixel size)",
-                path=self.source,
-            )
-        object.__setattr__(self, "transform", t)
-        if self.valid is not None and self.valid.shape != self.image.shape[:2]:
-            raise InputError("reference: valid mask shape differs from the image")
-
-    @property
-    def gray(self) -> np.ndarray:
-        return as_gray(self.image)
-
-    @property
-    def shape(self) -> tuple[int, int]:
-        return self.image.shape[:2]
-
-    @property
-    def matrix(self) -> np.ndarray:
-        """3x3 homogeneous matrix mapping ``(col, row, 1)`` to ``(easting, northing, 1)``."""
-        a, d, b, e, c, f = self.transform
-        return np.array([[a, b, c], [d, e, f], [0.0, 0.0, 1.0]])
-
-    @property
-    def gsd(self) -> float:
-        """Mean ground size of a pixel (m/px)."""
-        a, d, b, e, _, _ = self.transform
-        return float(math.sqrt(abs(a * e - b * d)))
-
-    @property
-    def is_north_up(self) -> bool:
-        a, d, b, e, _, _ = self.transform
-        return abs(b) < 1e-9 * abs(a) and abs(d) < 1e-9 * abs(a) and a > 0 and e < 0
-
-    def pixel_to_map(self, col: Any, row: Any) -> tuple[np.ndarray, np.ndarray]:
-        """Map metres of pixel centres; accepts scalars or arrays."""
-        a, d, b, e, c, f = self.transform
-        col, row = np.asarray(col, dtype=float), np.asarray(row, dtype=float)
-        return a * col + b * row + c, d * col + e * row + f
-
-    def map_to_pixel(self, easting: Any, northing: Any) -> tuple[np.ndarray, np.ndarray]:
-        """Pixel ``(col, row)`` (fractional) of map coordinates; accepts scalars or arrays."""
-        a, d, b, e, c, f = self.transform
-        det = a * e - b * d
-        x = np.asarray(easting, dtype=float) - c
-        y = np.asarray(northing, dtype=float) - f
-        return (e * x - b * y) / det, (-d * x + a * y) / det
-
-    def extent(self) -> tuple[float, float, float, float]:
-        """``(min_e, min_n, max_e, max_n)`` of the image's outer pixel edges."""
-        h, w = self.shape
-        cols = np.array([-0.5, w - 0.5, w - 0.5, -0.5])
-        rows = np.array([-0.5, -0.5, h - 0.5, h - 0.5])
-        e, n = self.pixel_to_map(cols, rows)
-        return float(e.min()), float(n.min()), float(e.max()), float(n.max())
-
-    def contains(self, easting: Any, northing: Any) -> np.ndarray:
-        """Bool array: does each point fall on a (valid) pixel of the image?"""
-        col, row = self.map_to_pixel(easting, northing)
-        h, w = self.shape
-        inside = (col >= -0.5) & (col < w - 0.5) & (row >= -0.5) & (row < h - 0.5)
-        if self.valid is not None:
-            ci = np.clip(np.rint(col).astype(int), 0, w - 1)
-            ri = np.clip(np.rint(row).astype(int), 0, h - 1)
-            inside = inside & self.valid[ri, ci]
-        return inside
-
-    @classmethod
-    def from_world_file(
-        cls, image_path: str | Path, world_path: str | Path | None = None, crs: str | None = None
-    ) -> ReferenceMap:
-        """Read an image and its world file (``.jgw``, ``.pgw``, ``.tfw``, ``.wld``...)."""
-        from mlauvv.framework.core.georef import read_world_filed_reference
-
-        return read_world_filed_reference(image_path, world_path, crs)
-
-    @classmethod
-    def from_geotiff(cls, path: str | Path) -> ReferenceMap:
-        """Read a GeoTIFF whose tags hold an affine georeference."""
-        from mlauvv.framework.core.georef import read_geotiff_reference
-
-        return read_geotiff_reference(path)
-
-    @classmethod
-    def from_file(cls, path: str | Path, crs: str | None = None) -> ReferenceMap:
-        """Read a world-filed image or a GeoTIFF, whichever ``path`` is."""
-        from mlauvv.framework.core.georef import read_reference
-
-        return read_reference(path, crs=crs)
 
 
 ImageLoader = Callable[[FrameRecord], np.ndarray]

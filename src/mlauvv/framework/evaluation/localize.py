@@ -106,15 +106,9 @@ def edge_map(
 
 def reference_edges(pipeline: Pipeline, reference: ReferenceMap, border: int = 3) -> np.ndarray:
     """The pipeline's edge map of the whole reference, computed once and cached on the pipeline."""
-    key = id(reference)
-    hit = pipeline._ref_cache.get(key)
-    if hit is not None and hit[0] is reference:
-        return hit[1]
-    edges = edge_map(pipeline, reference.gray, reference.valid, border)
-    # Keep the reference alive beside its edges so that its id cannot be reused meanwhile.
-    pipeline._ref_cache.clear()
-    pipeline._ref_cache[key] = (reference, edges)
-    return edges
+    return pipeline.cached_edges(
+        reference, lambda: edge_map(pipeline, reference.gray, reference.valid, border)
+    )
 
 
 def warp_frame(
@@ -193,7 +187,7 @@ def locate(
     source = pipeline.name
     t_ref = time.perf_counter()
     _check_reference(reference)
-    cached = id(reference) in pipeline._ref_cache
+    cached = pipeline.has_cached_edges(reference)
     ref_edges = reference_edges(pipeline, reference, p.border_px)
     extras: dict[str, Any] = {}
     if not cached:

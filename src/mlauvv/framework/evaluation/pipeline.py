@@ -6,7 +6,7 @@ The paper's nine pipelines are :data:`PAPER_PIPELINES` (its Table 1 order, ids 1
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
@@ -77,8 +77,26 @@ class Pipeline:
     filter: Any
     edge: Any
     matcher: Any
-    # reference id -> (reference, its edge map): see framework.localize.reference_edges.
+    # reference id -> (reference, its edge map): the edge map of the last reference located on.
     _ref_cache: dict[int, tuple[Any, Any]] = field(default_factory=dict, repr=False, compare=False)
+
+    def has_cached_edges(self, reference: ReferenceMap) -> bool:
+        """Whether :meth:`cached_edges` holds the edge map of ``reference`` (this very object)."""
+        hit = self._ref_cache.get(id(reference))
+        return hit is not None and hit[0] is reference
+
+    def cached_edges(self, reference: ReferenceMap, build: Callable[[], Any]) -> Any:
+        """The edge map of ``reference``, made by ``build()`` on first use and kept for the last
+        reference only (a flight locates on one reference, and a map's edges are large)."""
+        key = id(reference)
+        hit = self._ref_cache.get(key)
+        if hit is not None and hit[0] is reference:
+            return hit[1]
+        edges = build()
+        # Keep the reference alive beside its edges so that its id cannot be reused meanwhile.
+        self._ref_cache.clear()
+        self._ref_cache[key] = (reference, edges)
+        return edges
 
     @classmethod
     def from_spec(
