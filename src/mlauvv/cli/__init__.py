@@ -93,11 +93,10 @@ def _run(argv: list[str] | None) -> int:
         return 130
     except Exception as exc:
         # Usage errors of the (possibly vendored) click: they know how to show themselves.
-        if callable(getattr(exc, "show", None)) and isinstance(
-            getattr(exc, "exit_code", None), int
-        ):
-            exc.show()
-            return exc.exit_code
+        show, code = getattr(exc, "show", None), getattr(exc, "exit_code", None)
+        if callable(show) and isinstance(code, int):
+            show()
+            return code
         raise
     return 0
 

@@ -79,7 +79,7 @@ def load_data(
     drop_incomplete: bool,
 ):
     """The table's :class:`SelectionData` with features attached (see module docstring)."""
-    from mlauvv.plugins.features import make_features
+    from mlauvv.framework.core.features import make_features
     from mlauvv.selectors.featuretable import default_feature_path, read_feature_table
     from mlauvv.selectors.targets import Criteria, SelectionData
 

@@ -23,67 +23,19 @@ position-only state keeps the likelihood of a position fix well posed.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
 from mlauvv.errors import ConfigError, InputError
-from mlauvv.framework.core.base import Algorithm
 from mlauvv.framework.core.hookspecs import hookimpl
 from mlauvv.framework.core.qgaussian import check_q, logpdf_2d, support_halfwidth
 from mlauvv.framework.core.resampling import effective_sample_size, get_resampler
+from mlauvv.framework.core.roles import (  # re-exported: the role's contract and result type
+    FuserBase,
+    FusionEstimate,
+)
 from mlauvv.framework.core.types import Measurement
-
-CHI2_2DOF_95 = 5.991464547107979  # chi-square quantile (2 dof, p = 0.95) for credible ellipses
-
-
-@dataclass(frozen=True)
-class FusionEstimate:
-    """A fuser's belief after a step.
-
-    ``mean``: ``(2,)`` float64 map metres; ``covariance``: ``(2, 2)`` m^2; ``ess``: effective
-    sample size (``n_particles`` for non-particle fusers); ``status``: what the last step did
-    (``"updated"``, ``"no-fix: <reason>"``, ``"fix-outside-support"``, ``"reinitialised"``,
-    ``"initialised"``); ``resampled``: whether the last update resampled.
-    """
-
-    mean: np.ndarray
-    covariance: np.ndarray
-    ess: float
-    n_particles: int
-    status: str = ""
-    resampled: bool = False
-    extras: dict[str, Any] = field(default_factory=dict)
-
-    def ellipse(self, probability: float = 0.95) -> tuple[float, float, float]:
-        """Credible ellipse of a Gaussian with this mean and covariance.
-
-        Returns ``(semi_major_m, semi_minor_m, angle_deg)``, the angle of the major axis
-        counter-clockwise from east. Only 0.95 is tabulated exactly; other probabilities use
-        the 2-dof chi-square quantile ``-2 log(1 - p)``.
-        """
-        if not 0 < probability < 1:
-            raise InputError(f"ellipse: probability must be in (0, 1), got {probability}")
-        k2 = -2.0 * math.log(1.0 - probability)
-        vals, vecs = np.linalg.eigh(0.5 * (self.covariance + self.covariance.T))
-        vals = np.clip(vals, 0.0, None)
-        major = vecs[:, 1]
-        return (
-            float(math.sqrt(k2 * vals[1])),
-            float(math.sqrt(k2 * vals[0])),
-            float(math.degrees(math.atan2(major[1], major[0]))),
-        )
-
-    def as_measurement(self, source: str) -> Measurement:
-        """The estimate as an absolute :class:`Measurement` (for logging and metrics)."""
-        return Measurement(
-            position=self.mean.copy(),
-            covariance=self.covariance.copy(),
-            confidence=float(self.ess / max(self.n_particles, 1)),
-            source=source,
-            kind="absolute",
-        )
 
 
 def _chol2(c: np.ndarray) -> np.ndarray | None:
@@ -110,64 +62,6 @@ def _check_cov(cov: Any, what: str) -> np.ndarray:
     return c
 
 
-class FuserBase(Algorithm):
-    """Shared plumbing: input checks and the canonical ``step`` used by navigator and replay."""
-
-    def _require_init(self) -> None:
-        if not getattr(self, "initialised_", False):
-            raise InputError(f"fuser {self.name!r}: call initialize(position, covariance, rng=)")
-
-    @staticmethod
-    def _check_kind(m: Measurement, kind: str, who: str) -> None:
-        if not isinstance(m, Measurement):
-            raise InputError(f"{who}: expected a Measurement, got {type(m).__name__}")
-        if m.kind != kind:
-            raise InputError(f"{who}: expected a {kind!r} measurement, got {m.kind!r}")
-
-    def step(self, displacement: Measurement | None, fix: Measurement | None) -> FusionEstimate:
-        """One frame: ``predict(displacement)`` if given, ``update(fix)`` if given, then
-        ``estimate()``. This order is the contract replay relies on."""
-        if displacement is not None:
-            self.predict(displacement)
-        status = "no-fix: none given"
-        if fix is not None:
-            status = self.update(fix)
-        est = self.estimate()
-        return FusionEstimate(
-            mean=est.mean,
-            covariance=est.covariance,
-            ess=est.ess,
-            n_particles=est.n_particles,
-            status=status,
-            resampled=bool(getattr(self, "last_resampled_", False)),
-            extras=est.extras,
-        )
-
-    # Subclasses implement these.
-    def initialize(self, position, covariance=None, *, rng: np.random.Generator) -> None:
-        raise NotImplementedError
-
-    def predict(self, displacement: Measurement) -> None:
-        raise NotImplementedError
-
-    def update(self, fix: Measurement) -> str:
-        raise NotImplementedError
-
-    def estimate(self) -> FusionEstimate:
-        raise NotImplementedError
-
-    def summary(self, *, max_particles: int = 0) -> dict[str, Any]:
-        """JSON-ready summary of the belief (for the MCAP ``/fusion/state`` topic)."""
-        est = self.estimate()
-        return {
-            "mean": est.mean.tolist(),
-            "covariance": est.covariance.tolist(),
-            "ess": est.ess,
-            "n_particles": est.n_particles,
-            "ellipse95": list(est.ellipse(0.95)),
-        }
-
-
 class NextPF(FuserBase):
     """Non-extensive particle filter (NExt-PF): q-Gaussian likelihood of the absolute fix.
 
@@ -188,8 +82,6 @@ class NextPF(FuserBase):
         consecutive rejections the particles are re-seeded around the fix (the filter is lost).
         0 never re-seeds.
     """
-
-    name = "nextpf"
 
     def __init__(
         self,
@@ -246,6 +138,7 @@ class NextPF(FuserBase):
     def _seed(self, pos: np.ndarray, cov: np.ndarray) -> None:
         m = int(self.n_particles)
         chol = _chol2(cov)
+        assert chol is not None  # _check_cov made cov positive definite
         self.particles_ = pos + self.rng_.standard_normal((m, 2)) @ chol.T
         self.logw_ = np.full(m, -math.log(m))
 
@@ -338,8 +231,6 @@ class NextPF(FuserBase):
 class GaussianPF(NextPF):
     """The standard particle filter: NExt-PF with ``q = 1`` (Gaussian likelihood, eq. 7)."""
 
-    name = "pf-gauss"
-
     def __init__(
         self,
         *,
@@ -368,8 +259,6 @@ class KalmanFuser(FuserBase):
 
     ``use_fixes=False`` turns it into dead reckoning (VO alone), the baseline of Table 3.
     """
-
-    name = "kalman"
 
     def __init__(
         self,
@@ -435,8 +324,6 @@ class KalmanFuser(FuserBase):
 
 class DeadReckoning(KalmanFuser):
     """VO alone: integrates the displacements and ignores every fix (Table 3's VO column)."""
-
-    name = "vo-only"
 
     def __init__(self, *, process_noise: float = 1.0, lost_sigma: float = 10.0) -> None:
         super().__init__(process_noise=process_noise, lost_sigma=lost_sigma, use_fixes=False)

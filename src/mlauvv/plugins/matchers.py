@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
 from typing import Any
 
 import cv2
@@ -36,34 +35,13 @@ import scipy.fft as sfft
 from mlauvv.errors import ConfigError, InputError
 from mlauvv.framework.core.base import Algorithm
 from mlauvv.framework.core.hookspecs import hookimpl
+from mlauvv.framework.core.roles import MatchResult  # re-exported: the role's result type
 
 MIN_SIDELOBE = 8
 """Fewest sidelobe positions for which a PSR is computed."""
 
 PSR_CAP = 1000.0
 """PSR is capped here: a perfectly flat sidelobe would make it infinite."""
-
-
-@dataclass(frozen=True)
-class MatchResult:
-    """Outcome of one template match (see the module docstring for the conventions).
-
-    ``position`` is ``(x, y)`` float, NaN when ``valid`` is False; ``score`` is the peak value of
-    the surface (NCC in [-1, 1]; phase correlation peak height); ``confidence`` the PSR.
-    """
-
-    position: tuple[float, float]
-    score: float
-    confidence: float
-    runtime_ms: float
-    valid: bool = True
-    reason: str = ""
-    extras: dict[str, Any] = field(default_factory=dict)
-
-    @classmethod
-    def invalid(cls, reason: str, *, runtime_ms: float = float("nan")) -> MatchResult:
-        nan = float("nan")
-        return cls((nan, nan), nan, nan, runtime_ms, valid=False, reason=reason)
 
 
 def _check_image(arr: Any, who: str, what: str) -> np.ndarray:
@@ -148,8 +126,6 @@ def _peak_stats(surface: np.ndarray, usable: np.ndarray | None, radius: int) -> 
 class _SurfaceMatcher(Algorithm):
     """Shared part of the matchers: checks, timing, peak and PSR over a match surface."""
 
-    registry_name = ""
-
     def _surface(
         self, t: np.ndarray, s: np.ndarray, m: np.ndarray | None
     ) -> tuple[np.ndarray, np.ndarray | None] | str:
@@ -161,7 +137,7 @@ class _SurfaceMatcher(Algorithm):
     ) -> MatchResult:
         """Best ``(x, y)`` of ``template`` in ``search``; see the module docstring."""
         t0 = time.perf_counter()
-        who = f"matcher {self.registry_name!r}"
+        who = f"matcher {self.name!r}"
         r = self.exclude_radius
         if not isinstance(r, int | np.integer) or r < 0:
             raise ConfigError(f"{who}: exclude_radius must be an integer >= 0, got {r!r}")
@@ -211,8 +187,6 @@ class NccMatcher(_SurfaceMatcher):
     sidelobe for the PSR.
     """
 
-    registry_name = "ncc"
-
     def __init__(self, *, exclude_radius: int = 5) -> None:
         self.exclude_radius = exclude_radius
 
@@ -245,8 +219,6 @@ class PhaseMatcher(_SurfaceMatcher):
     offsets where the template lies wholly inside the search image are free of wrap-around.
     ``eps`` regularises the whitening relative to the largest spectral magnitude.
     """
-
-    registry_name = "phase"
 
     def __init__(self, *, exclude_radius: int = 5, eps: float = 1e-3) -> None:
         self.exclude_radius = exclude_radius

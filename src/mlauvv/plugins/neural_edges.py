@@ -48,8 +48,6 @@ class _NeuralEdgeBase(Algorithm):
 class MLPEdges(_NeuralEdgeBase):
     """Float edge MLP evaluated on every pixel's 3x3 binary window."""
 
-    name = "mlp"
-
     def extract(self, image: np.ndarray) -> np.ndarray:
         binary = self._binary(image)
         return self._network().classify(window_inputs(binary))
@@ -60,8 +58,6 @@ class LUTEdges(_NeuralEdgeBase):
 
     ``lut`` names a ``.mem`` LUT file to use instead of compiling ``weights``.
     """
-
-    name = "mlp-lut"
 
     def __init__(
         self, *, threshold: int | None = None, weights: str | None = None, lut: str | None = None
@@ -92,8 +88,6 @@ class FPGAEdges(LUTEdges):
     ``iverilog`` on the PATH, ``extract`` raises :class:`PluginError` with the install hint.
     Slow (an HDL simulation, ~1 s per 288x360 frame): for verification, not for flights.
     """
-
-    name = "mlp-fpga"
 
     def __init__(
         self,

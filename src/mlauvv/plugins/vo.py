@@ -374,7 +374,6 @@ class _DescriptorVO(FeatureVO):
 class OrbVO(_DescriptorVO):
     """ORB keypoints, Hamming matching with Lowe's ratio test, RANSAC motion model."""
 
-    name = "orb"
     norm = cv2.NORM_HAMMING
 
     def __init__(
@@ -414,7 +413,6 @@ class SiftVO(OrbVO):
     so most pairs fail; 0.01 keeps ~1,000 there (``bench/bench_vo.py``).
     """
 
-    name = "sift"
     norm = cv2.NORM_L2
 
     def __init__(
@@ -463,8 +461,6 @@ class KltVO(FeatureVO):
     tracks start from a coarse alignment (:func:`initial_alignment`: phase correlation over a
     few candidate rotations, plus the one implied by the heading priors when both are known).
     """
-
-    name = "klt"
 
     def __init__(
         self,

@@ -56,17 +56,17 @@ class SelectorBase(ClassifierMixin, BaseEstimator):
 
     uses_costs = False
     needs_costs_to_predict = False
-    registry_name = ""
+    name = ""  # set by the registry to the name the selector is registered under
 
     def _validate_fit(self, X: Any, y: Any) -> tuple[np.ndarray, np.ndarray]:
-        check_finite_features(X, f"selector {self.registry_name or type(self).__name__}.fit")
+        check_finite_features(X, f"selector {self.name or type(self).__name__}.fit")
         X, y = validate_data(self, X, y, dtype=np.float64, reset=True)
         check_classification_targets(y)
         return X, y
 
     def _validate_predict(self, X: Any) -> np.ndarray:
         check_is_fitted(self)
-        check_finite_features(X, f"selector {self.registry_name or type(self).__name__}.predict")
+        check_finite_features(X, f"selector {self.name or type(self).__name__}.predict")
         return validate_data(self, X, dtype=np.float64, reset=False)
 
     def predict(self, X: Any) -> np.ndarray:

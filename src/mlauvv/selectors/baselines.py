@@ -43,7 +43,6 @@ class SingleBestSelector(SelectorBase):
     training target (the pipeline most often best).
     """
 
-    registry_name = "single-best"
     uses_costs = True
 
     def __init__(self) -> None:
@@ -90,7 +89,6 @@ class OracleSelector(SelectorBase):
     predicts, so it bounds what any selector can reach and is never deployable.
     """
 
-    registry_name = "oracle"
     uses_costs = True
     needs_costs_to_predict = True
 
@@ -138,7 +136,6 @@ class RandomSelector(SelectorBase):
     navigator does -- get the same random choice as ``predict``.
     """
 
-    registry_name = "random"
     uses_costs = True
 
     def __init__(self, *, random_state: int | np.random.Generator | None = 0) -> None:

@@ -58,8 +58,6 @@ def discretise(X: np.ndarray, edges: list[np.ndarray]) -> np.ndarray:
 class BayesNetSelector(SelectorBase):
     """Discrete Bayesian-network classifier with GA (or hill-climbing) structure search."""
 
-    registry_name = "bayes-net"
-
     def __init__(
         self,
         *,

@@ -21,8 +21,8 @@ import numpy as np
 import pandas as pd
 
 from mlauvv.errors import DataError, InputError
+from mlauvv.framework.core.features import make_features
 from mlauvv.framework.core.registry import Registries
-from mlauvv.plugins.features import make_features
 
 ID_COLUMNS = ("frame", "frame_name", "label")
 """Columns of a feature table that identify a frame rather than describe it."""

@@ -22,8 +22,6 @@ class MLPSelector(SelectorBase):
     L-BFGS converges reliably and deterministically (Adam's mini-batches add noise, not help).
     """
 
-    registry_name = "mlp"
-
     def __init__(
         self,
         *,

@@ -57,7 +57,7 @@ class SelectorModel:
     def extractor(self, *, regs: Registries | None = None):
         """The :class:`~mlauvv.plugins.features.FeatureSet` of ``feature_spec`` (built once)."""
         if not hasattr(self, "_extractor"):
-            from mlauvv.plugins.features import make_features
+            from mlauvv.framework.core.features import make_features
 
             self._extractor = make_features(self.feature_spec, regs=regs)
         return self._extractor
@@ -220,7 +220,7 @@ def _build(doc: dict[str, Any], regs: Registries, check_pipelines: bool) -> Sele
     crit = doc.get("criteria", {})
     if not isinstance(crit, dict):
         raise ModelFileError("'criteria' must be an object")
-    from mlauvv.plugins.features import make_features
+    from mlauvv.framework.core.features import make_features
 
     spec_names = make_features(feats["spec"], regs=regs).feature_names
     if list(spec_names) != list(names):

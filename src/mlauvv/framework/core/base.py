@@ -16,7 +16,7 @@ class Algorithm:
     """Mixin giving ``get_params``/``set_params``/``repr`` from the ``__init__`` signature."""
 
     name: str = ""
-    """The registry name, set by the registering module (for logs and error messages)."""
+    """The registry name, set by the registry when the class is registered (for logs and errors)."""
 
     @classmethod
     def _param_names(cls) -> list[str]:

@@ -217,7 +217,7 @@ def read_geotiff_reference(path: str | Path) -> ReferenceMap:
         raise ImageReadError(f"GeoTIFF not found: {p}", path=p)
     try:
         with tifffile.TiffFile(p) as tif:
-            page = tif.pages[0]
+            page: Any = tif.pages[0]  # a TiffPage (typed as TiffPage | TiffFrame)
             tags = {t.name: t.value for t in page.tags.values()}
             data = page.asarray()
             geokeys = tif.geotiff_metadata if tif.is_geotiff else None

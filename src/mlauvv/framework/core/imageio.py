@@ -54,7 +54,7 @@ def read_image(path: str | Path, *, gray: bool = False) -> np.ndarray:
     if _looks_truncated(p, data):
         raise ImageReadError(f"image file is truncated: {p}", path=p)
     if img.dtype == np.uint16:
-        img = (img >> 8).astype(np.uint8)
+        img = np.right_shift(img, 8).astype(np.uint8)
     elif img.dtype != np.uint8:
         raise ImageReadError(f"image file has unsupported pixel type {img.dtype}: {p}", path=p)
     return img

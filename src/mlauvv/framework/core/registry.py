@@ -82,6 +82,14 @@ class Registry(Mapping[str, PluginInfo[T]]):
                     f"{' or '.join(repr(m) for m in self.role_methods)}"
                 )
         self._entries[info.name] = info
+        if inspect.isclass(info.factory) and not info.factory.__dict__.get("name"):
+            # The registry is the one source of the name: a class carries the name it was first
+            # registered under (built-ins register first), so that directly built objects,
+            # scikit-learn clones and error messages know it too.
+            try:
+                info.factory.name = info.name
+            except (AttributeError, TypeError):  # a class that refuses new attributes
+                pass
 
     def __getitem__(self, name: str) -> PluginInfo[T]:
         try:
@@ -116,6 +124,11 @@ class Registry(Mapping[str, PluginInfo[T]]):
                 f"{self.space} plugin {name!r} from {info.origin}: {type(obj).__name__} object "
                 f"lacks the role method {' or '.join(repr(m) for m in self.role_methods)}"
             )
+        if getattr(obj, "name", None) != name:
+            try:  # an alias of a class registered under another name, or a factory function
+                obj.name = name  # type: ignore[attr-defined]
+            except (AttributeError, TypeError):
+                pass
         return obj
 
 

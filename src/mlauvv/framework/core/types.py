@@ -214,7 +214,7 @@ class Flight(Sequence[Frame]):
     def __len__(self) -> int:
         return len(self.records)
 
-    def __getitem__(self, i):  # type: ignore[override]
+    def __getitem__(self, i):
         if isinstance(i, slice):
             return Flight(
                 self.records[i],

@@ -50,7 +50,7 @@ class SelectorChooser:
 
     @classmethod
     def from_model(cls, model: Any, *, regs: Registries | None = None) -> SelectorChooser:
-        from mlauvv.plugins.features import make_features
+        from mlauvv.framework.core.features import make_features
 
         return cls(
             model.selector, make_features(model.feature_spec, regs=regs), list(model.pipelines)

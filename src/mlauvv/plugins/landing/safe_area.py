@@ -46,8 +46,6 @@ def _iou(a: Box, b: Box) -> float:
 class SafeAreaDetector(Algorithm):
     """Ranked safe landing boxes from a rectified pair (flatness, slope, size, texture)."""
 
-    name = "safe-area"
-
     def __init__(
         self,
         *,

@@ -28,8 +28,6 @@ from mlauvv.plugins.landing.stereo import (
 class SgbmStereo(Algorithm):
     """cv2.StereoSGBM disparities in the box -> RANSAC plane -> Ed (baseline for ZNCC)."""
 
-    name = "sgbm"
-
     def __init__(
         self,
         *,

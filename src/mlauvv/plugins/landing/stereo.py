@@ -111,8 +111,6 @@ def _zncc_scores(
 class ZnccStereo(Algorithm):
     """FAST + ZNCC epipolar matching, sub-pixel, left-right check, RANSAC plane, Ed = mean Z."""
 
-    name = "zncc"
-
     def __init__(
         self,
         *,

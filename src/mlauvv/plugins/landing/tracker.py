@@ -143,8 +143,6 @@ class TrackResult:
 class KnnTracker(Algorithm):
     """Landing-box tracker on the paper's byte-wide KNN neurons (8 x 128 bytes by default)."""
 
-    name = "knn"
-
     def __init__(
         self,
         *,
