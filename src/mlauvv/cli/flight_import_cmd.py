@@ -1,4 +1,8 @@
-"""``mlauvv flight import DIR``: write a flight manifest for existing data (nothing is copied)."""
+"""``mlauvv flight import DIR|BAG``: write a flight manifest for existing data (nothing is copied).
+
+DIR is a folder of frames (with a GPS CSV or EXIF GPS); BAG is a ROS 2 bag (rosbag2 folder,
+``.mcap`` or ``.db3``) or a ROS 1 ``.bag``, whose frames then stream from the bag.
+"""
 
 from __future__ import annotations
 
@@ -30,7 +34,9 @@ def parse_sensor(text: str | None) -> tuple[float, float | None] | None:
 @flight_app.command("import")
 def import_command(
     folder: Path = typer.Argument(
-        ..., metavar="DIR", help="Folder holding the frames (and GPS CSV, reference)."
+        ...,
+        metavar="DIR|BAG",
+        help="Folder holding the frames (and GPS CSV, reference), or a ROS bag.",
     ),
     out: Path = typer.Option(
         None,
@@ -69,13 +75,35 @@ def import_command(
         False, "--relative", help="With --out: data paths relative to the manifest (with ..)."
     ),
     force: bool = typer.Option(False, "--force", help="Overwrite an existing manifest."),
+    image_topic: str = typer.Option(None, "--image-topic", help="ROS bag: camera topic."),
+    gnss_topic: str = typer.Option(None, "--gnss-topic", help="ROS bag: NavSatFix topic."),
+    info_topic: str = typer.Option(None, "--camera-info-topic", help="ROS bag: CameraInfo topic."),
+    attitude_topic: str = typer.Option(
+        None, "--attitude-topic", help="ROS bag: orientation topic (QuaternionStamped, Imu, ...)."
+    ),
+    ground_elevation: float = typer.Option(
+        None,
+        "--ground-elevation",
+        help="ROS bag: ground height in the GNSS altitude's datum; altitude above ground = "
+        "fix altitude minus this (else give --altitude).",
+    ),
 ) -> None:
-    """Detect frames, GPS (CSV or EXIF), reference and camera in DIR; write its flight.toml."""
+    """Detect frames, GPS (CSV or EXIF), reference and camera in DIR, or the topics of a ROS
+    bag; write its flight.toml."""
     from mlauvv.cli.flight_cmd import summary_table
     from mlauvv.datasets.folder import check_frames
     from mlauvv.datasets.importer import FlightImportWarning, import_flight
+    from mlauvv.datasets.rosbag import bag_kind
 
     sensor = parse_sensor(sensor_mm)
+    if bag_kind(folder) is not None:
+        topics = {"image": image_topic, "gnss": gnss_topic, "info": info_topic,
+                  "attitude": attitude_topic}  # fmt: skip
+        _import_bag(folder, out, topics, reference, crs, altitude, ground_elevation,
+                    focal_mm, sensor, force)  # fmt: skip
+        return
+    if any(v is not None for v in (image_topic, gnss_topic, info_topic, attitude_topic)):
+        raise InputError(f"--*-topic options apply to ROS bags; {folder} is not one")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", FlightImportWarning)  # printed below from the result
         with _progress() as bar:
@@ -103,3 +131,45 @@ def import_command(
     console.print(summary_table(result.flight, check_frames(result.flight)))
     for msg in result.warnings:
         console.print(f"[yellow]warning:[/] {escape(str(msg))}", highlight=False)
+
+
+def _import_bag(bag, out, topics, reference, crs, altitude, ground, focal_mm, sensor, force):
+    from rich.table import Table
+
+    from mlauvv.cli.flight_cmd import summary_table
+    from mlauvv.datasets.importer import FlightImportWarning
+    from mlauvv.datasets.rosbag_flight import import_bag
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", FlightImportWarning)  # printed below from the result
+        with _progress() as bar:
+            task = bar.add_task("reading the bag", total=None)
+            result, found, chosen = import_bag(
+                bag, out=out, topics=topics, reference=reference, crs=crs, altitude=altitude,
+                ground_elevation=ground, focal_mm=focal_mm,
+                sensor_mm=sensor, force=force,
+                progress=lambda i, n: bar.update(task, completed=i, total=n),
+            )  # fmt: skip
+    used = {v: k for k, v in chosen.items() if v}
+    t = Table(title=f"topics in {bag}", title_justify="left")
+    for col in ("topic", "type", "messages", "used as"):
+        t.add_column(col, justify="right" if col == "messages" else "left")
+    for tp in found:
+        t.add_row(tp.name, tp.msgtype, str(tp.count), used.get(tp.name, "-"))
+    console.print(t)
+    console.print(f"wrote [bold]{result.manifest}[/] and {result.poses_csv.name}", highlight=False)
+    for key, value in result.notes.items():
+        console.print(f"  {key}: {value}", highlight=False)
+    console.print(
+        summary_table(
+            result.flight, [(r.camera.width, r.camera.height) for r in result.flight.records]
+        )
+    )
+    for msg in result.warnings:
+        console.print(f"[yellow]warning:[/] {escape(str(msg))}", highlight=False)
+    if result.flight.reference is None:
+        console.print(
+            "note: a ROS bag has no reference map; add one with --reference IMAGE (a GeoTIFF or "
+            "an image with a world file) before 'mlauvv fly'",
+            highlight=False,
+        )

@@ -45,12 +45,21 @@ def load_flight(path: str | Path) -> Flight:
     warns with :class:`PosesOutsideReferenceWarning` when positions fall outside the reference.
     """
     m = read_manifest(path)
-    frame_paths = _frame_paths(m)
-    rows = _match_poses(m, frame_paths)
     csv_path = m.resolve(m.poses_csv)
-    names = [r.name or fp.stem for r, fp in zip(rows, frame_paths, strict=True)]
+    if m.frames_bag is not None:  # frames stream from a ROS bag (see .rosbag_flight)
+        from mlauvv.datasets.rosbag_flight import bag_records
+
+        rows, frame_paths, bag_frames = bag_records(m)
+        loader = _checked(bag_frames)
+        names = [r.name or str(i) for i, r in enumerate(rows)]
+        cameras = _cameras(m, [None] * len(rows))
+    else:
+        frame_paths = _frame_paths(m)
+        rows = _match_poses(m, frame_paths)
+        names = [r.name or fp.stem for r, fp in zip(rows, frame_paths, strict=True)]
+        cameras = _cameras(m, frame_paths)
+        loader = _make_loader(gray=m.gray)
     check_monotonic(rows, names, path=csv_path)
-    cameras = _cameras(m, frame_paths)
     records = [
         FrameRecord(
             index=i,
@@ -74,7 +83,7 @@ def load_flight(path: str | Path) -> Flight:
         )
     flight = Flight(
         records,
-        _make_loader(gray=m.gray),
+        loader,
         reference,
         name=m.name,
         crs=crs,
@@ -209,8 +218,12 @@ def _cameras(m: Manifest, frame_paths: list[Path]) -> list[CameraIntrinsics]:
 
 
 def _make_loader(*, gray: bool) -> Callable[[FrameRecord], np.ndarray]:
+    return _checked(lambda rec: read_image(rec.source, gray=gray))
+
+
+def _checked(read: Callable[[FrameRecord], np.ndarray]) -> Callable[[FrameRecord], np.ndarray]:
     def load(rec: FrameRecord) -> np.ndarray:
-        img = read_image(rec.source, gray=gray)
+        img = read(rec)
         cam = rec.camera
         if img.shape[:2] != (cam.height, cam.width):
             raise ImageReadError(
@@ -233,9 +246,14 @@ def check_frames(
     """
     sizes = []
     n = len(flight.records)
+    bag = flight.metadata.get("frames_bag")
     for i, rec in enumerate(flight.records):
-        w, h = image_size(rec.source)
-        _check_tail(Path(rec.source))
+        if bag is not None:  # a bag frame has no header to peek at: decode it
+            img = flight[i].image
+            w, h = img.shape[1], img.shape[0]
+        else:
+            w, h = image_size(rec.source)
+            _check_tail(Path(rec.source))
         if (w, h) != (rec.camera.width, rec.camera.height):
             raise ImageReadError(
                 f"frame {rec.index} ({rec.source}) is {w}x{h} but the manifest says "
@@ -291,6 +309,8 @@ def _metadata(m: Manifest) -> dict:
     if m.altitude_source is not None:
         meta.setdefault("altitude_source", m.altitude_source)
     meta.setdefault("manifest", str(m.path))
+    if m.frames_bag is not None:
+        meta.setdefault("frames_bag", str(m.resolve(m.frames_bag)))
     return meta
 
 
@@ -385,7 +405,7 @@ def write_flight_folder(
         if progress is not None:
             progress(i + 1, n)
     write_poses_csv(out / "poses.csv", rows)
-    meta = {k: v for k, v in flight.metadata.items() if k != "manifest"}
+    meta = {k: v for k, v in flight.metadata.items() if k not in ("manifest", "frames_bag")}
     doc: dict = {
         "format": FORMAT,
         "version": VERSION,

@@ -35,6 +35,8 @@ _SCHEMA: dict[str, dict[str, tuple[type, ...]]] = {
     "frames": {
         "glob": (str,),
         "files": (list,),
+        "bag": (str,),
+        "topic": (str,),
         "width": (int,),
         "height": (int,),
         "gray": (bool,),
@@ -91,6 +93,9 @@ class Manifest:
     reference_valid: str | None = None
     reference_gray: bool = False
     metadata: dict[str, Any] = field(default_factory=dict)
+    frames_bag: str | None = None
+    """A ROS bag (file or rosbag2 folder) holding the frames on topic :attr:`frames_topic`."""
+    frames_topic: str | None = None
 
     @property
     def folder(self) -> Path:
@@ -106,6 +111,11 @@ def manifest_path(path: str | Path) -> Path:
     """``path`` itself if it is a manifest file, else ``path/flight.toml``; must exist."""
     p = Path(path)
     if p.is_dir():
+        from mlauvv.datasets.rosbag import bag_hint
+
+        hint = bag_hint(p) if not (p / MANIFEST_NAME).is_file() else None
+        if hint is not None:
+            raise DataError(hint, path=p)
         p = p / MANIFEST_NAME
     if not p.is_file():
         where = p.parent if p.name == MANIFEST_NAME else p
@@ -122,6 +132,11 @@ def manifest_path(path: str | Path) -> Path:
 def read_manifest(path: str | Path) -> Manifest:
     """Parse and validate the manifest of the flight folder (or manifest file) ``path``."""
     p = manifest_path(path)
+    from mlauvv.datasets.rosbag import bag_hint
+
+    hint = bag_hint(p)
+    if hint is not None:
+        raise DataError(hint, path=p)
     try:
         doc = tomllib.loads(p.read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
@@ -151,8 +166,12 @@ def read_manifest(path: str | Path) -> Manifest:
         if section not in doc:
             raise fail(f"missing section [{section}]")
     frames, poses, camera = doc["frames"], doc["poses"], doc["camera"]
-    if ("glob" in frames) == ("files" in frames):
-        raise fail("[frames] needs exactly one of glob or files")
+    if sum(k in frames for k in ("glob", "files", "bag")) != 1:
+        raise fail("[frames] needs exactly one of glob, files or bag")
+    if ("bag" in frames) != ("topic" in frames):
+        raise fail("[frames] bag and topic go together (the bag and its camera topic)")
+    if "bag" in frames and "width" not in frames:
+        raise fail("[frames] bag needs width and height (a bag's frame size is not in its index)")
     files = frames.get("files")
     if files is not None:
         if not files or not all(isinstance(f, str) and f for f in files):
@@ -182,6 +201,8 @@ def read_manifest(path: str | Path) -> Manifest:
         reference_valid=ref.get("valid") if ref else None,
         reference_gray=bool(ref.get("gray", False)) if ref else False,
         metadata=dict(doc.get("metadata", {})),
+        frames_bag=frames.get("bag"),
+        frames_topic=frames.get("topic"),
     )
 
 
