@@ -170,7 +170,7 @@ def import_bag(
             "topic": chosen["image"],
             "width": w,
             "height": h,
-        },  # fmt: skip
+        },
         "poses": {"csv": poses_out.name, "altitude_source": alt_source},
         "camera": cam[0],
         "metadata": {
