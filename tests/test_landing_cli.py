@@ -28,7 +28,11 @@ def run(tmp_path_factory):
 def _messages(path):
     with open(path, "rb") as f:
         reader = make_reader(f)
-        msgs = [(ch.topic, m.log_time, json.loads(m.data)) for _, ch, m in reader.iter_messages()]
+        msgs = [
+            (ch.topic, m.log_time, json.loads(m.data))
+            for _, ch, m in reader.iter_messages()
+            if ch.message_encoding == "json"
+        ]
         meta = {r.name: r.metadata for r in reader.iter_metadata()}
     return msgs, meta
 
@@ -52,6 +56,37 @@ def test_land_logs_distance_track_and_safe_areas_to_mcap(run):
     assert summary["frames"] == 4 and summary["valid"] == 4
     assert summary["tracking_success"] == 1.0
     assert json.loads(info["config"])["estimator"] == "zncc"
+
+
+def test_land_log_opens_in_foxglove_with_left_image_box_and_safe_area(run):
+    """Read with mcap's own reader and protobuf decoder, as Foxglove would see it."""
+    from mcap_protobuf.decoder import DecoderFactory
+
+    with open(run[0], "rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        summary = reader.get_summary()
+        names = [s.name for s in summary.schemas.values()]
+        images, anns = [], []
+        for schema, ch, m, msg in reader.iter_decoded_messages(
+            topics=["/landing/left/image", "/landing/left/annotations"]
+        ):
+            (images if ch.topic.endswith("image") else anns).append((m.log_time, schema.name, msg))
+    assert len(names) == len(set(names))  # each schema once
+    assert [s for _, s, _ in images] == ["foxglove.CompressedImage"] * 4
+    assert [s for _, s, _ in anns] == ["foxglove.ImageAnnotations"] * 4
+    assert [t for t, _, _ in images] == [t for t, _, _ in anns] == [0, 100_000_000, 200_000_000, 300_000_000]
+    import cv2
+    import numpy as np
+
+    first = cv2.imdecode(np.frombuffer(images[0][2].data, np.uint8), cv2.IMREAD_UNCHANGED)
+    assert first.shape[1] == 320 and images[0][2].format == "jpeg"
+    # Frame 0: safe-area candidates, the chosen box, the truth box and the tracked box, each a
+    # closed 4-point loop inside the image; later frames: truth and tracked box with the range.
+    a0 = anns[0][2]
+    assert len(a0.points) >= 3 and all(len(p.points) == 4 for p in a0.points)
+    for p in a0.points:
+        assert all(0 <= q.x <= first.shape[1] and 0 <= q.y <= first.shape[0] for q in p.points)
+    assert len(anns[1][2].points) == 2 and anns[1][2].texts[0].text.startswith("range ")
 
 
 def test_land_prints_per_frame_rows_and_the_summary(run):

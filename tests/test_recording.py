@@ -152,7 +152,8 @@ def test_plain_mcap_reader_decodes_foxglove_topics(flown):
     message, fix = decoded[T.TRUTH_FIX.topic][2]
     assert message.log_time == round(steps[2].timestamp * 1e9)  # log time is frame time
     lat, lon = utm_to_latlon(*steps[2].truth, zone=17, north=True)
-    assert (fix.latitude, fix.longitude) == (float(lat), float(lon))
+    # pyproj and the in-house series agree to a few 1e-15 degrees (well under a millimetre).
+    assert (fix.latitude, fix.longitude) == pytest.approx((float(lat), float(lon)), abs=1e-11)
     _, image = decoded[T.IMAGE.topic][0]
     assert image.format == "jpeg"
     img = cv2.imdecode(np.frombuffer(image.data, np.uint8), cv2.IMREAD_UNCHANGED)

@@ -10,6 +10,7 @@ image when tracking is off (motion-stereo pairs, seconds apart).
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import math
@@ -20,15 +21,13 @@ from typing import Any
 
 import numpy as np
 
-from mlauvv.errors import ConfigError, DataError, RecordingError
+from mlauvv.errors import ConfigError, DataError
 from mlauvv.framework.core.registry import registries
 from mlauvv.framework.core.stereo_geometry import StereoRig
 from mlauvv.framework.landing.evaluation import iou
 from mlauvv.framework.landing.sequence import finite_or_none
 from mlauvv.framework.runlog.landing_topics import (
     DISTANCE,
-    LANDING_TOPICS,
-    METADATA_NAME,
     RUN_FORMAT,
     RUN_VERSION,
     SAFE_AREAS,
@@ -56,39 +55,12 @@ class LandingRun:
     summary: dict[str, Any] = field(default_factory=dict)
 
 
-class _Log:
-    """JSON channels of an MCAP file (or nothing when no path is given)."""
+class _NoLog:
+    """Stands in for the writer when no file is asked for."""
 
-    def __init__(self, path: Path | None):
-        self.writer = None
-        if path is None:
-            return
-        from mcap.writer import Writer
+    def put(self, *a, **k) -> None: ...
 
-        try:
-            self._f = open(path, "wb")  # closed in close()
-        except OSError as exc:
-            raise RecordingError(f"cannot write {path}: {exc}") from exc
-        self.writer = Writer(self._f)
-        self.writer.start(profile="", library="mlauvv")
-        self.channels = {}
-        for t in LANDING_TOPICS:
-            sid = self.writer.register_schema(t.schema_name, "jsonschema", t.schema_bytes)
-            self.channels[t.topic] = self.writer.register_channel(t.topic, "json", sid)
-
-    def put(self, topic, t_s: float, msg: dict) -> None:
-        if self.writer is not None:
-            ns = round(t_s * 1e9)
-            data = json.dumps(msg, allow_nan=False).encode()
-            self.writer.add_message(self.channels[topic.topic], ns, data, ns)
-
-    def close(self, metadata: dict[str, str], *, complete: bool = True) -> None:
-        if self.writer is not None:
-            self.writer.add_metadata(METADATA_NAME, metadata)
-            self.writer.finish()
-            self._f.close()
-            if not complete:  # no complete-looking log of a run that stopped part way
-                Path(self._f.name).unlink(missing_ok=True)
+    def frame(self, *a, **k) -> None: ...
 
 
 def _box_list(b) -> list[int] | None:
@@ -120,87 +92,107 @@ def land(
     params = {**getattr(sequence, "estimator_defaults", {}), **config.estimator_params}
     estimator = reg.create(config.estimator, **params)
     tracker = reg.create(config.tracker, **config.tracker_params) if config.track else None
-    log = _Log(out)
+    if out is None:
+        log, ctx = _NoLog(), contextlib.nullcontext()
+    else:
+        from mlauvv.framework.runlog.landing_writer import LandingWriter
+
+        log = ctx = LandingWriter(Path(out))
+    with ctx:
+        run = _land(sequence, config, log, estimator, tracker, reg, box_mode, has_scene, on_row)
+        if out is not None:
+            log.finish(
+                {
+                    "format": RUN_FORMAT,
+                    "version": str(RUN_VERSION),
+                    "sequence": json.dumps(getattr(sequence, "config", {"name": str(sequence)})),
+                    "config": json.dumps(
+                        {
+                            "estimator": config.estimator,
+                            "estimator_params": estimator.get_params(),
+                            "tracker": config.tracker if tracker is not None else None,
+                            "tracker_params": tracker.get_params() if tracker is not None else None,
+                            "box": config.box,
+                        }
+                    ),
+                    "summary": json.dumps(run.summary),
+                }
+            )
+    return run
+
+
+def _land(sequence, config, log, estimator, tracker, reg, box_mode, has_scene, on_row):
     run = LandingRun()
     box = anchor = None
     prev_height = prior = None
     last_d: list[float] = []
-    complete = False
-    try:
-        for frame in sequence:
-            rig = StereoRig(frame.camera, frame.baseline)
-            kw = {"rig": rig, "attitude": frame.attitude}
-            track_msg = None
-            if box is None:
-                box = _first_box(sequence, frame, box_mode, config, reg, rig, log)
-                if tracker is not None:
-                    res = tracker.track(frame.left, box)
-                    track_msg = res
-                if has_scene:
-                    anchor = sequence.anchor(frame, box)
-            elif tracker is not None:
-                # Height now, on the previous box: the tracker's expected growth.
-                pre = estimator.estimate(
-                    frame.left, frame.right, box=box, disparity_prior=prior, **kw
-                )
-                hint = prev_height / pre.height_m if pre.valid and prev_height else None
-                if hint is not None and not 0.5 < hint < 2.0:
-                    hint = None
-                track_msg = tracker.track(frame.left, scale_hint=hint)
-                if track_msg.recentred and anchor is not None:
-                    anchor = dataclasses.replace(anchor, side_m=anchor.side_m * tracker.shrink)
-                box = track_msg.box
-            est = estimator.estimate(frame.left, frame.right, box=box, disparity_prior=prior, **kw)
-            if not est.valid and prior is not None:
-                # The narrow box may have missed a fast approach: search wide once more.
-                est = estimator.estimate(frame.left, frame.right, box=box, **kw)
-            if est.valid:
-                prev_height = est.height_m
-                last_d = [
-                    *last_d[-1:],
-                    est.plane.disparity_at(box[0] + box[2] / 2, box[1] + box[3] / 2),
-                ]
-                # Constant approach rate: the next disparity grows by the last ratio.
-                ratio = last_d[-1] / last_d[0] if last_d[0] > 0 else 1.0
-                prior = last_d[-1] * min(max(ratio, 0.8), 1.25)
-            else:
-                prior, last_d = None, []
-            row = _row(sequence, frame, box, est, track_msg, anchor)
-            run.rows.append(row)
-            log.put(DISTANCE, frame.timestamp, row["distance"])
-            if row["track"] is not None:
-                log.put(TRACK, frame.timestamp, row["track"])
-            if on_row is not None:
-                on_row(row)
-        if not run.rows:
-            skipped = getattr(sequence, "skipped", None) or []
-            why = (
-                f"; {len(skipped)} pair(s) skipped, first: {skipped[0][0]}: {skipped[0][1]}"
-                if skipped
-                else ""
-            )
-            raise DataError(
-                f"landing on {getattr(sequence, 'name', sequence)}: no frame to land on{why}"
-            )
-        run.summary = summarise(run.rows)
-        complete = True
-    finally:
-        meta = {
-            "format": RUN_FORMAT,
-            "version": str(RUN_VERSION),
-            "sequence": json.dumps(getattr(sequence, "config", {"name": str(sequence)})),
-            "config": json.dumps(
-                {
-                    "estimator": config.estimator,
-                    "estimator_params": estimator.get_params(),
-                    "tracker": config.tracker if tracker is not None else None,
-                    "tracker_params": tracker.get_params() if tracker is not None else None,
-                    "box": config.box,
-                }
-            ),
-            "summary": json.dumps(run.summary),
-        }
-        log.close(meta, complete=complete)
+    candidates: list = []
+    for frame in sequence:
+        rig = StereoRig(frame.camera, frame.baseline)
+        kw = {"rig": rig, "attitude": frame.attitude}
+        track_msg = None
+        first = box is None
+        if box is None:
+            box, candidates = _first_box(sequence, frame, box_mode, config, reg, rig, log)
+            if tracker is not None:
+                track_msg = tracker.track(frame.left, box)
+            if has_scene:
+                anchor = sequence.anchor(frame, box)
+        elif tracker is not None:
+            # Height now, on the previous box: the tracker's expected growth.
+            pre = estimator.estimate(frame.left, frame.right, box=box, disparity_prior=prior, **kw)
+            hint = prev_height / pre.height_m if pre.valid and prev_height else None
+            if hint is not None and not 0.5 < hint < 2.0:
+                hint = None
+            track_msg = tracker.track(frame.left, scale_hint=hint)
+            if track_msg.recentred and anchor is not None:
+                anchor = dataclasses.replace(anchor, side_m=anchor.side_m * tracker.shrink)
+            box = track_msg.box
+        est = estimator.estimate(frame.left, frame.right, box=box, disparity_prior=prior, **kw)
+        if not est.valid and prior is not None:
+            # The narrow box may have missed a fast approach: search wide once more.
+            est = estimator.estimate(frame.left, frame.right, box=box, **kw)
+        if est.valid:
+            prev_height = est.height_m
+            last_d = [
+                *last_d[-1:],
+                est.plane.disparity_at(box[0] + box[2] / 2, box[1] + box[3] / 2),
+            ]
+            # Constant approach rate: the next disparity grows by the last ratio.
+            ratio = last_d[-1] / last_d[0] if last_d[0] > 0 else 1.0
+            prior = last_d[-1] * min(max(ratio, 0.8), 1.25)
+        else:
+            prior, last_d = None, []
+        row = _row(sequence, frame, box, est, track_msg, anchor)
+        run.rows.append(row)
+        log.put(DISTANCE, frame.timestamp, row["distance"])
+        t = row["track"]
+        if t is not None:
+            log.put(TRACK, frame.timestamp, t)
+        d = row["distance"]
+        log.frame(
+            frame.timestamp,
+            frame.left,
+            box=box,
+            accepted=None if t is None else t["accepted"],
+            truth_box=None if t is None else t["truth_box"],
+            candidates=[c["box"] for c in candidates[:5]] if first else (),
+            chosen=box if first else None,
+            text=f"range {d['range_m']:.2f} m" if d["range_m"] is not None else "no range",
+        )
+        if on_row is not None:
+            on_row(row)
+    if not run.rows:
+        skipped = getattr(sequence, "skipped", None) or []
+        why = (
+            f"; {len(skipped)} pair(s) skipped, first: {skipped[0][0]}: {skipped[0][1]}"
+            if skipped
+            else ""
+        )
+        raise DataError(
+            f"landing on {getattr(sequence, 'name', sequence)}: no frame to land on{why}"
+        )
+    run.summary = summarise(run.rows)
     return run
 
 
@@ -208,7 +200,7 @@ def _first_box(sequence, frame, mode, config, reg, rig, log):
     """The box to track. Safe areas are detected (and logged) except in ``centre`` mode; ``target`` then
     takes the pad's centre square, as the paper assumes a detected area handed to the tracker."""
     if mode == "centre":
-        return _central_box(frame.camera)
+        return _central_box(frame.camera), []
     det = reg.create(config.safe_area, **config.safe_params)
     found = det.detect(frame.left, frame.right, rig=rig, attitude=frame.attitude)
     if mode == "target":
@@ -238,7 +230,7 @@ def _first_box(sequence, frame, mode, config, reg, rig, log):
         frame.timestamp,
         {"frame": frame.index, "candidates": cands, "chosen": list(chosen)},
     )
-    return chosen
+    return chosen, cands
 
 
 def _row(sequence, frame, box, est, res, anchor) -> dict[str, Any]:

@@ -1,14 +1,19 @@
-"""MCAP topics of a landing run (``mlauvv land``): JSON channels with JSON Schemas.
+"""MCAP topics of a landing run (``mlauvv land``): JSON channels with JSON Schemas, and the
+left image with the tracked box and safe areas drawn over it in Foxglove's own schemas.
 
 Log time of every message is the frame's time (``timestamp`` seconds -> ns). Lengths in metres,
 angles in degrees, boxes ``[x, y, w, h]`` in left-image pixels. Errors are estimate minus truth;
 fields without ground truth are null. The run's parameters and summary go into the metadata
-record :data:`METADATA_NAME`.
+record :data:`METADATA_NAME`. Foxglove plots any number of a JSON topic, e.g.
+``/landing/distance.range_m`` against ``/landing/distance.truth_range_m``.
 """
 
 from __future__ import annotations
 
-from mlauvv.framework.runlog.topics import JsonTopic
+from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
+from foxglove_schemas_protobuf.ImageAnnotations_pb2 import ImageAnnotations
+
+from mlauvv.framework.runlog.topics import JsonTopic, ProtoTopic
 
 RUN_FORMAT = "mlauvv-landing-run"
 RUN_VERSION = 1
@@ -106,4 +111,13 @@ SAFE_AREAS = JsonTopic(
     },
     "ranked safe landing boxes of the first frame and the one chosen for tracking",
 )
+LEFT_IMAGE = ProtoTopic("/landing/left/image", CompressedImage, "left camera frame (JPEG)")
+ANNOTATIONS = ProtoTopic(
+    "/landing/left/annotations",
+    ImageAnnotations,
+    "over the left image: tracked box (green accepted, red lost), truth box (grey), the safe "
+    "area candidates (yellow) and the chosen one (cyan) on the first frame, range text",
+)
 LANDING_TOPICS: tuple[JsonTopic, ...] = (DISTANCE, TRACK, SAFE_AREAS)
+LANDING_PROTO_TOPICS: tuple[ProtoTopic, ...] = (LEFT_IMAGE, ANNOTATIONS)
+LEFT_FRAME = "left_camera"

@@ -141,6 +141,11 @@ FUSION = JsonTopic(
             "resampled": {"type": "boolean"},
             "ellipse95": {"type": "array", "items": {"type": "number"}},
             "particles": {"type": "array", "items": _VEC2},
+            "error_m": {
+                "type": ["number", "null"],
+                "description": "distance from mean to truth (null without truth), for plots",
+            },
+            "sigma_m": {"type": "number", "description": "sqrt(trace(covariance) / 2), for plots"},
         },
         "required": ["frame", "seq", "mean", "covariance", "status"],
     },

@@ -33,6 +33,7 @@ from mlauvv.framework.runlog.codec import (
     encode_measurement,
     jsonable,
 )
+from mlauvv.framework.runlog.geo import time_origin_ns, wgs84_transform
 from mlauvv.framework.runlog.reader import (
     MCAP_MAGIC,
     START_METADATA,
@@ -98,6 +99,10 @@ def run_metadata(navigator: Any, flight: Any = None, *, seed: int, **extra: Any)
             "crs": getattr(flight, "crs", None),
             "n_frames": len(flight),
         }
+        origin = time_origin_ns(getattr(flight, "metadata", None))
+        if origin is not None:
+            # Log times become the flight's real time (Foxglove shows the day it flew).
+            md["flight"]["time_origin_ns"] = origin
     md.update(jsonable(extra))
     return md
 
@@ -105,14 +110,14 @@ def run_metadata(navigator: Any, flight: Any = None, *, seed: int, **extra: Any)
 # ------------------------------------------------------------------ writer
 
 
-def _log_time(step: Step, seq: int) -> int:
+def _log_time(step: Step, seq: int, origin_ns: int = 0) -> int:
     t = float(step.timestamp)
     if not math.isfinite(t) or t < 0:
         raise RecordingError(
             f"recording: frame {step.frame} ({step.name}) has timestamp {t}; MCAP log time must "
             "be a finite, non-negative number of seconds"
         )
-    return round(t * 1e9)
+    return origin_ns + round(t * 1e9)
 
 
 def _quat_from_heading(heading: float | None) -> tuple[float, float, float, float]:
@@ -123,12 +128,22 @@ def _quat_from_heading(heading: float | None) -> tuple[float, float, float, floa
     return 0.0, 0.0, math.sin(yaw / 2), math.cos(yaw / 2)
 
 
+def _estimate_heading(step: Step, prior: float | None) -> float | None:
+    """The heading the fix found (``extras["heading_deg"]``) when it is valid, else the prior."""
+    fix = step.fix
+    h = (fix.extras or {}).get("heading_deg") if fix is not None and fix.valid else None
+    if isinstance(h, (int, float)) and math.isfinite(h):
+        return float(h)
+    return prior
+
+
 class RunWriter:
     """Writes one run to an MCAP file; use as a context manager.
 
     ``metadata``: JSON-able dict (see :func:`run_metadata`); keys ``seed``, ``fuser``
     (``{"name", "params"}``) and ``init_sigma_m`` let :func:`read_run` replay fusion;
-    ``flight.crs`` (a WGS84/UTM ``EPSG:326zz``/``327zz``) turns on the ``LocationFix`` topics;
+    ``flight.crs`` (any CRS pyproj knows) turns on the ``LocationFix`` topics;
+    ``flight.time_origin_ns`` (Unix ns of the flight's time 0) makes log times real times;
     ``local_origin`` (map metres) fixes the origin of the ``PoseInFrame`` topics (default: the
     first frame's truth, or its estimate, rounded to the metre). Package versions are added.
     ``image_every`` / ``image_max_side`` / ``jpeg_quality`` decimate the camera topic
@@ -161,10 +176,9 @@ class RunWriter:
         self.image_max_side = int(image_max_side)
         self.jpeg_quality = int(jpeg_quality)
         self.max_particles = int(max_particles)
-        crs = (self.metadata.get("flight") or {}).get("crs")
-        from mlauvv.framework.core.utm import parse_utm_epsg
-
-        self._utm = parse_utm_epsg(crs)
+        fl = self.metadata.get("flight") or {}
+        self._to_wgs84 = wgs84_transform(fl.get("crs"))
+        self._t0_ns = int(fl.get("time_origin_ns") or 0)
         origin = self.metadata.get("local_origin")
         self._origin = None if origin is None else np.asarray(origin, float).reshape(2)
         self._fh = None
@@ -194,20 +208,32 @@ class RunWriter:
             self._fh, chunk_size=self.chunk_size, compression=CompressionType.ZSTD
         )
         self._writer.start(profile="", library="mlauvv")
+        self._write_header()
+        self._register(self.TOPICS)
+        self._fh.flush()
+
+    TOPICS: tuple[T.JsonTopic | T.ProtoTopic, ...] = T.JSON_TOPICS + T.PROTO_TOPICS
+    """The channels a run file has; every schema among them is written once."""
+
+    def _write_header(self) -> None:
         data = {"format": T.RUN_FORMAT, "version": str(T.RUN_VERSION)}
         data.update({k: json.dumps(v, sort_keys=True) for k, v in self.metadata.items()})
         self._writer.add_metadata(T.METADATA_NAME, data)
-        for t in T.JSON_TOPICS:
-            sid = self._writer.register_schema(t.schema_name, "jsonschema", t.schema_bytes)
-            self._channels[t.topic] = self._writer.register_channel(t.topic, "json", sid)
+
+    def _register(self, topics) -> None:
         from mcap_protobuf.schema import build_file_descriptor_set
 
-        for p in T.PROTO_TOPICS:
-            fds = build_file_descriptor_set(p.message_type).SerializeToString()
-            name = p.message_type.DESCRIPTOR.full_name
-            sid = self._writer.register_schema(name, "protobuf", fds)
-            self._channels[p.topic] = self._writer.register_channel(p.topic, "protobuf", sid)
-        self._fh.flush()
+        schemas: dict[tuple[str, str], int] = {}
+        for t in topics:
+            if isinstance(t, T.JsonTopic):
+                key, data, enc = (t.schema_name, "jsonschema"), t.schema_bytes, "json"
+            else:
+                name = t.message_type.DESCRIPTOR.full_name
+                key, enc = (name, "protobuf"), "protobuf"
+                data = build_file_descriptor_set(t.message_type).SerializeToString()
+            if key not in schemas:  # one schema record per message type, shared by its channels
+                schemas[key] = self._writer.register_schema(key[0], key[1], data)
+            self._channels[t.topic] = self._writer.register_channel(t.topic, enc, schemas[key])
 
     def close(self) -> None:
         if self._writer is not None:
@@ -247,7 +273,7 @@ class RunWriter:
             raise RecordingError(
                 f"recording {self.path}: step index {index} out of order (expected {self.n_frames})"
             )
-        t_ns = _log_time(step, index)
+        t_ns = _log_time(step, index, self._t0_ns)
         rec = frame.record if isinstance(frame, Frame) else frame
         if index == 0:
             self._write_start(step, start)
@@ -325,6 +351,13 @@ class RunWriter:
             "prediction": _vec(step.prediction),
             "ess": _num(step.ess),
             "status": step.fusion_status,
+            # Derived scalars, so that Foxglove plots error and uncertainty without arithmetic.
+            "error_m": None
+            if step.truth is None or not np.isfinite(step.truth).all()
+            else _num(np.hypot(*(np.asarray(step.estimate, float) - step.truth))),
+            "sigma_m": _num(np.sqrt(max(np.trace(cov), 0.0) / 2))
+            if np.isfinite(cov).all()
+            else None,
         }
         if fuser is not None and hasattr(fuser, "summary"):
             s = fuser.summary(max_particles=self.max_particles)
@@ -348,28 +381,31 @@ class RunWriter:
                 t_ns,
                 CompressedImage(timestamp=stamp, frame_id="camera", data=jpeg, format="jpeg"),
             )
-        heading = None if rec is None else rec.heading
-        qx, qy, qz, qw = _quat_from_heading(heading)
-        for pos, cov, fix_t, pose_t in (
-            (step.truth, None, T.TRUTH_FIX, T.TRUTH_POSE),
-            (step.estimate, step.covariance, T.ESTIMATE_FIX, T.ESTIMATE_POSE),
-        ):
+        prior = None if rec is None else rec.heading
+        for pos, cov, fix_t, pose_t, heading in (
+            (step.truth, None, T.TRUTH_FIX, T.TRUTH_POSE, prior),
+            (step.estimate, step.covariance, T.ESTIMATE_FIX, T.ESTIMATE_POSE,
+             _estimate_heading(step, prior)),
+        ):  # fmt: skip
             if pos is None or not np.isfinite(pos).all():
                 continue
             x, y = (np.asarray(pos, float) - self._origin).tolist()
+            qx, qy, qz, qw = _quat_from_heading(heading)
             pose = PoseInFrame(timestamp=stamp, frame_id=T.LOCAL_FRAME)
             pose.pose.position.x, pose.pose.position.y = x, y
             o = pose.pose.orientation
             o.x, o.y, o.z, o.w = qx, qy, qz, qw
             self._proto(pose_t.topic, t_ns, pose)
-            if self._utm is not None:
-                from mlauvv.framework.core.latlon import utm_to_latlon
-
-                lat, lon = utm_to_latlon(pos[0], pos[1], zone=self._utm[0], north=self._utm[1])
+            if self._to_wgs84 is not None:
+                lon, lat = self._to_wgs84(pos[0], pos[1])
                 loc = LocationFix(
                     timestamp=stamp, frame_id=T.LOCAL_FRAME, latitude=float(lat),
                     longitude=float(lon), altitude=0.0,
                 )  # fmt: skip
+                if heading is not None and math.isfinite(heading):
+                    loc.heading = math.radians(
+                        float(heading) % 360.0
+                    )  # radians clockwise from north
                 if cov is not None and np.isfinite(cov).all():
                     c = np.zeros((3, 3))
                     c[:2, :2] = cov  # UTM grid axes ~ east/north (meridian convergence ignored)
