@@ -40,6 +40,8 @@ COMMAND_MODULES: tuple[str, ...] = (
     "mlauvv.cli.land_cmd",
     "mlauvv.cli.replay_cmd",
     "mlauvv.cli.fly_cmd",
+    "mlauvv.cli.export_cmd",
+    "mlauvv.cli.report_cmd",
     "mlauvv.cli.demo_cmd",
 )
 

@@ -127,6 +127,7 @@ def fly_and_report(
     out: Path | None,
     plot: Path | None,
     show_progress: bool = True,
+    source_text: str | None = None,
 ) -> FlyResult:
     """Fly with a progress bar, record to ``out`` when given, print Table 3, plot."""
     with Progress(
@@ -144,7 +145,11 @@ def fly_and_report(
             chooser,
             config,
             record=out,
-            metadata={"selector": describe_chooser(chooser), "config": config},
+            metadata={
+                "selector": describe_chooser(chooser),
+                "config": config,
+                **({"flight_source": source_text} if source_text else {}),
+            },
             progress=lambda _i: bar.advance(task),
         )
     print_result(result, flight)
@@ -208,4 +213,6 @@ def fly(
     )
     if plot is None and out is not None:
         plot = out.with_suffix(".png")
-    fly_and_report(fl, chooser, config, out=out, plot=plot)
+    # The run names the flight it flew, so that 'mlauvv report' finds its reference map again.
+    text = flight if flight.startswith("synthetic:") else str(Path(flight).resolve())
+    fly_and_report(fl, chooser, config, out=out, plot=plot, source_text=text)

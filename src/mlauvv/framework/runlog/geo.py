@@ -6,6 +6,7 @@ flew, ``flight.time_origin_ns`` (Unix ns of its time 0; see :func:`time_origin_n
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable
 from datetime import UTC, datetime
@@ -19,6 +20,7 @@ CHI2_2DOF_95 = 5.991464547107979
 """95 % quantile of the chi-square distribution with 2 degrees of freedom."""
 
 
+@functools.lru_cache(maxsize=16)  # a pyproj Transformer takes milliseconds to build
 def wgs84_transform(crs: str | None) -> Callable[[Any, Any], tuple[np.ndarray, np.ndarray]] | None:
     """``(easting, northing) -> (lon, lat)`` degrees for ``crs`` (None when ``crs`` is None).
 
