@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import re
 import shutil
 
@@ -45,9 +46,16 @@ def test_without_the_flight_the_page_says_there_is_no_reference(report):
 
 @pytest.fixture(scope="module")
 def browser():
-    sync_api = pytest.importorskip("playwright.sync_api", reason="playwright is not installed")
-    if not shutil.which("chromium") and not shutil.which(CHROMIUM):
+    # CI sets MLAUVV_REQUIRE_BROWSER: there a missing browser fails instead of skipping.
+    required = bool(os.environ.get("MLAUVV_REQUIRE_BROWSER"))
+    if not shutil.which(CHROMIUM):
+        if required:
+            pytest.fail(f"chromium not found at {CHROMIUM} but MLAUVV_REQUIRE_BROWSER is set")
         pytest.skip("chromium is not installed (apt-get install chromium; .ci/run installs it)")
+    if required:
+        from playwright import sync_api
+    else:
+        sync_api = pytest.importorskip("playwright.sync_api", reason="playwright is not installed")
     with sync_api.sync_playwright() as p:
         b = p.chromium.launch(executable_path=CHROMIUM, args=ARGS)
         yield b
