@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import itertools
 import json
 import math
 import xml.etree.ElementTree as ET
@@ -46,7 +47,7 @@ def _positions(geom):
 
 def _inside(pt, ring):
     x, y, hit = pt[0], pt[1], False
-    for (x1, y1), (x2, y2) in zip(ring, ring[1:], strict=False):
+    for (x1, y1), (x2, y2) in itertools.pairwise(ring):
         if (y1 > y) != (y2 > y) and x < x1 + (y - y1) * (x2 - x1) / (y2 - y1):
             hit = not hit
     return hit
@@ -66,7 +67,11 @@ def test_geojson_follows_rfc7946(run_path, tmp_path):
     # [longitude, latitude] order (RFC 7946 3.1.1): the truth matches pyproj's transform.
     for p, xy in zip(lines["truth"]["geometry"]["coordinates"], run.truth, strict=True):
         assert p == pytest.approx(TO_LL.transform(*xy), abs=1e-8)
-    est = [f for f in feats if f["properties"]["track"] == "estimate" and f["geometry"]["type"] == "Point"]
+    est = [
+        f
+        for f in feats
+        if f["properties"]["track"] == "estimate" and f["geometry"]["type"] == "Point"
+    ]
     ells = [f for f in feats if f["properties"]["track"] == "ellipse95"]
     assert len(est) == len(ells) == len(run)
     for e, poly, cov in zip(est, ells, run.covariance, strict=True):
@@ -108,7 +113,11 @@ def test_kml_has_lon_lat_lines_fixes_and_ellipse_polygons(run_path, tmp_path):
     root = ET.parse(_export(run_path, tmp_path, "kml", "--ellipse-every", "2")).getroot()
     ns = {"k": "http://www.opengis.net/kml/2.2"}
     marks = root.findall(".//k:Placemark", ns)
-    lines = {m.findtext("k:name", namespaces=ns): m for m in marks if m.find(".//k:LineString", ns) is not None}
+    lines = {
+        m.findtext("k:name", namespaces=ns): m
+        for m in marks
+        if m.find(".//k:LineString", ns) is not None
+    }
     assert set(lines) == {"ground truth", "VO alone", "fused estimate"}
     run = read_run(run_path)
     coords = lines["ground truth"].findtext(".//k:coordinates", namespaces=ns).split()

@@ -67,7 +67,12 @@ def _open(browser, path):
     errors = []
     page.on("pageerror", lambda e: errors.append(f"page error: {e}"))
     page.on("console", lambda m: errors.append(f"console {m.text}") if m.type == "error" else None)
-    page.on("request", lambda r: errors.append(f"request {r.url}") if not r.url.startswith(("file:", "data:")) else None)
+    page.on(
+        "request",
+        lambda r: (
+            errors.append(f"request {r.url}") if not r.url.startswith(("file:", "data:")) else None
+        ),
+    )
     page.goto(path.as_uri())
     page.wait_for_load_state("load")
     return page, errors

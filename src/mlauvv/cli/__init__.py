@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import importlib
+import os
 import sys
 import warnings
 
@@ -16,18 +17,49 @@ app = typer.Typer(
     name="mlauvv",
     help="Self-adaptive GNSS-denied UAV navigation by computer vision.",
     no_args_is_help=True,
-    add_completion=False,
+    # Typer's --install-completion / --show-completion (bash, zsh, fish, PowerShell).
+    add_completion=True,
     pretty_exceptions_enable=False,
 )
-console = Console()
+
+PIPE_WIDTH = 240
+"""Console width when output is not a terminal: tables keep their natural width when piped."""
+
+
+def make_console(*, stderr: bool = False) -> Console:
+    """A rich console; piped (no terminal, no ``COLUMNS``) it is :data:`PIPE_WIDTH` wide, not 80,
+    so that ``mlauvv land ... | cat`` shows whole cells instead of ``re-c…``."""
+    c = Console(stderr=stderr)
+    if not c.is_terminal and not os.environ.get("COLUMNS"):
+        c = Console(stderr=stderr, width=PIPE_WIDTH)
+    return c
+
+
+console = make_console()
+
+
+def _version(value: bool) -> None:
+    if value:
+        from importlib import metadata
+
+        try:
+            v = metadata.version("mlauvv")
+        except metadata.PackageNotFoundError:  # run from a source tree without installing
+            v = "unknown (not installed)"
+        typer.echo(f"mlauvv {v}")
+        raise typer.Exit(0)
 
 
 @app.callback()
-def _root() -> None:
+def _root(
+    version: bool = typer.Option(
+        False, "--version", callback=_version, is_eager=True, help="Print the version and exit."
+    ),
+) -> None:
     """Self-adaptive GNSS-denied UAV navigation by computer vision."""
 
 
-err_console = Console(stderr=True)
+err_console = make_console(stderr=True)
 
 # Modules that add commands or sub-apps to ``app`` when imported (one per command family).
 COMMAND_MODULES: tuple[str, ...] = (
@@ -75,7 +107,7 @@ def main(argv: list[str] | None = None) -> int:
 
 def _run(argv: list[str] | None) -> int:
     try:
-        app(args=argv, standalone_mode=False)
+        app(args=argv, prog_name="mlauvv", standalone_mode=False)
     except MlauvvError as exc:
         err_console.print(
             f"[bold red]error:[/] {escape(str(exc))}", highlight=False, soft_wrap=True
@@ -90,6 +122,8 @@ def _run(argv: list[str] | None) -> int:
         return EXIT_ERROR
     except typer.Exit as exc:
         return exc.exit_code
+    except SystemExit as exc:  # typer's --show-completion / --install-completion exit this way
+        return exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
     except typer.Abort:
         err_console.print("aborted")
         return 130

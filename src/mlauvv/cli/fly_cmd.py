@@ -128,15 +128,19 @@ def fly_and_report(
     plot: Path | None,
     show_progress: bool = True,
     source_text: str | None = None,
+    as_json: bool = False,
 ) -> FlyResult:
-    """Fly with a progress bar, record to ``out`` when given, print Table 3, plot."""
+    """Fly with a progress bar, record to ``out`` when given, print Table 3, plot.
+
+    ``as_json``: no bar and no text; one JSON document (:func:`fly_json`) on stdout instead.
+    """
     with Progress(
         TextColumn("flying"),
         BarColumn(),
         MofNCompleteColumn(),
         TimeRemainingColumn(),
         console=console,
-        disable=not show_progress,
+        disable=not show_progress or as_json,
         transient=True,
     ) as bar:
         task = bar.add_task("fly", total=len(flight))
@@ -152,13 +156,47 @@ def fly_and_report(
             },
             progress=lambda _i: bar.advance(task),
         )
-    print_result(result, flight)
     if plot is not None:
         plot_trajectory(result.log, plot, title=flight.name, extra=None)
+    if as_json:
+        from mlauvv.cli.jsonout import emit
+
+        emit("fly", fly_json(result, flight, out=out, plot=plot))
+        return result
+    print_result(result, flight)
+    if plot is not None:
         console.print(f"trajectory plot: {plot}")
     if out is not None:
         console.print(f"run log: {out}")
     return result
+
+
+def fly_json(result: FlyResult, flight: Flight, *, out: Path | None, plot: Path | None) -> dict:
+    """The ``mlauvv.fly/1`` document (docs/cli-json.md)."""
+    from mlauvv.cli.jsonout import stats
+
+    log = result.log
+    by = {r.method: r.stats.mean for r in result.rows}
+    fused = result.rows[-1]
+    return {
+        "flight": flight.name,
+        "frames": len(log.truth),
+        "fused": fused.method,
+        "table3": [stats(r.method, r.stats) for r in result.rows],
+        "ratio_to_vo": fused.stats.mean / by["VO alone"] if by.get("VO alone") else None,
+        "ratio_to_cv": fused.stats.mean / by["CV alone"] if by.get("CV alone") else None,
+        "frames_per_s": result.frames_per_s,
+        "frame_rate_hz": result.frame_rate_hz,
+        "realtime_factor": result.realtime_factor,
+        "stage_ms_per_frame": result.stage_ms_per_frame,
+        "frames_without_fix": dict(log.invalid_reasons),
+        "faults": [
+            {"frame": f.frame, "stage": f.stage, "plugin": f.plugin, "error": f.error}
+            for f in log.faults
+        ],
+        "run_log": None if out is None else str(out),
+        "plot": None if plot is None else str(plot),
+    }
 
 
 @app.command("fly")
@@ -189,6 +227,7 @@ def fly(
     ),
     out: Path = typer.Option(None, help="Write the run to this MCAP file."),
     plot: Path = typer.Option(None, help="Trajectory plot (PNG); default: beside --out."),
+    as_json: bool = typer.Option(False, "--json", help="One JSON document (docs/cli-json.md)."),
 ) -> None:
     """Navigate a flight frame by frame and print the papers' Table 3 for it."""
     if not (math.isfinite(gate_chi2) and gate_chi2 >= 0):
@@ -215,4 +254,4 @@ def fly(
         plot = out.with_suffix(".png")
     # The run names the flight it flew, so that 'mlauvv report' finds its reference map again.
     text = flight if flight.startswith("synthetic:") else str(Path(flight).resolve())
-    fly_and_report(fl, chooser, config, out=out, plot=plot, source_text=text)
+    fly_and_report(fl, chooser, config, out=out, plot=plot, source_text=text, as_json=as_json)

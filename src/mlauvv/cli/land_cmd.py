@@ -49,6 +49,7 @@ def land_command(
     estimator_params: str | None = typer.Option(None, help="JSON object of estimator params."),
     tracker_params: str | None = typer.Option(None, help="JSON object of tracker params."),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="Summary only."),
+    as_json: bool = typer.Option(False, "--json", help="One JSON document (docs/cli-json.md)."),
 ) -> None:
     """Track a landing box and measure distance and displacement to it, frame by frame."""
     from mlauvv.framework.landing.run import LandingConfig, land
@@ -99,7 +100,14 @@ def land_command(
             d["reason"] or ("re-centred" if t and t["recentred"] else ""),
         )
 
-    run = land(seq, cfg, out=out, on_row=None if quiet else add)
+    run = land(seq, cfg, out=out, on_row=None if quiet or as_json else add)
+    if as_json:
+        from mlauvv.cli.jsonout import emit
+
+        rows = [] if quiet else run.rows
+        emit("land", {"sequence": seq.name, "rows": rows, "summary": run.summary,
+                      "run_log": None if out is None else str(out)})  # fmt: skip
+        return
     if not quiet:
         console.print(table)
     s = run.summary

@@ -97,8 +97,8 @@ def _say(text: str) -> None:
 
 
 def _out() -> Console:
-    # Piped into a file the table keeps its width instead of wrapping at 80 columns.
-    return console if console.is_terminal else Console(width=160)
+    # The shared console is wide when piped (see mlauvv.cli.make_console).
+    return console
 
 
 @app.command("replay")
@@ -113,12 +113,15 @@ def replay(
     gate_chi2: float | None = typer.Option(
         None, "--gate-chi2", help="re-gate the fixes at this chi2 (0: no gate; default: logged)"
     ),
+    as_json: bool = typer.Option(False, "--json", help="One JSON document (docs/cli-json.md)."),
 ) -> None:
     """Recompute the run's error table from the log, or re-fuse its logged measurements."""
     run = _read(run_path)
     logged = _describe(run.fuser_name, run.fuser_params, run.seed)
     extra = {f"fused, logged: {logged}": run.estimate}
-    _say(f"{run_path}: {len(run)} frames{' (truncated)' if run.truncated else ''}")
+    say = (lambda _text: None) if as_json else _say
+    reproduces, max_diff = None, None
+    say(f"{run_path}: {len(run)} frames{' (truncated)' if run.truncated else ''}")
     options = (q, particles, fuser, seed, gate_chi2)
     if all(v is None for v in options) and run.fuser_name == "nextpf":
         if float(run.fuser_params.get("q", 1.0)) != 1.0:
@@ -137,12 +140,22 @@ def replay(
         if name == run.fuser_name and same_setup:
             diff = float(np.nanmax(np.abs(est - run.estimate))) if len(est) else 0.0
             same = np.array_equal(est, run.estimate, equal_nan=True)
-            _say(
+            reproduces, max_diff = bool(same), diff
+            say(
                 "replay reproduces the logged estimates exactly"
                 if same
                 else f"[red]replay differs from the log by up to {diff:.3g} m[/]"
             )
     rows = navigation_table(flight_log(run), extra)
+    if as_json:
+        from mlauvv.cli.jsonout import emit, stats
+
+        emit("replay", {
+            "run": str(run_path), "frames": len(run), "truncated": run.truncated,
+            "logged": logged, "table3": [stats(r.method, r.stats) for r in rows],
+            "reproduces_log": reproduces, "max_difference_m": max_diff,
+        })  # fmt: skip
+        return
     _out().print(table3(rows, f"Position error, {run_path.name}"))
 
 
@@ -176,6 +189,7 @@ def sweep_q(
     gate_chi2: float | None = typer.Option(
         None, "--gate-chi2", help="re-gate the fixes at this chi2 (0: no gate; default: logged)"
     ),
+    as_json: bool = typer.Option(False, "--json", help="One JSON document (docs/cli-json.md)."),
 ) -> None:
     """Sweep NExt-PF's q over (0, 3) on the logged measurements; print q* and plot the curve."""
     if plot is not None:
@@ -192,6 +206,19 @@ def sweep_q(
     log = flight_log(run)
     a = log.arrays()
     vo, cv = ErrorStats.of(a["vo"], a["truth"]).mean, ErrorStats.of(a["fix"], a["truth"]).mean
+    if plot is not None:
+        _plot(plot, qs, errs, q_star, e_star, at1, vo, cv, run_path.name)
+    if as_json:
+        from mlauvv.cli.jsonout import emit
+
+        emit("sweep-q", {
+            "run": str(run_path), "frames": len(run), "gate_chi2": gate,
+            "q": qs, "mean_error_m": errs, "q_star": q_star, "mean_error_at_q_star_m": e_star,
+            "mean_error_at_q1_m": at1, "ratio_q_star_to_q1": e_star / at1 if at1 else None,
+            "vo_alone_mean_m": vo, "cv_alone_mean_m": cv,
+            "plot": None if plot is None else str(plot),
+        })  # fmt: skip
+        return
     _say(
         f"{run_path}: {len(run)} frames, {n} values of q in (0, 3), innovation gate "
         f"{'off' if gate is None else gate}"
@@ -200,7 +227,6 @@ def sweep_q(
     _say(f"q = 1 (Gaussian PF): mean error {at1:.3f} m")
     _say(f"ratio q*/q=1 {e_star / at1:.3f}; VO alone {_fmt(vo, 3)} m, CV alone {_fmt(cv, 3)} m")
     if plot is not None:
-        _plot(plot, qs, errs, q_star, e_star, at1, vo, cv, run_path.name)
         _say(f"plot: {plot}")
 
 

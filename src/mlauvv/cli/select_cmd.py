@@ -124,11 +124,12 @@ def features_command(
     spec: str = SPEC_OPT,
 ) -> None:
     """Compute the feature table (one row per frame) of a flight."""
-    from mlauvv.selectors.featuretable import write_feature_table
+    from mlauvv.selectors.featuretable import ID_COLUMNS, write_feature_table
 
     df = _features_df(flight, spec)
     write_feature_table(df, out)
-    console.print(f"{len(df)} frames x {df.shape[1] - 2} features ({spec}) -> {out}")
+    n_features = sum(c not in ID_COLUMNS for c in df.columns)  # frame, frame_name, label are not
+    console.print(f"{len(df)} frames x {n_features} features ({spec}) -> {out}")
 
 
 @app.command("train")
