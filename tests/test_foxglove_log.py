@@ -110,19 +110,50 @@ def test_each_schema_is_written_once(dated_run):
     )
 
 
-def test_foxglove_layout_names_topics_the_run_has():
+def _leaves(node):
+    if isinstance(node, str):
+        return [node]
+    return _leaves(node["first"]) + _leaves(node["second"])
+
+
+def _message_paths(layout):
+    paths = []
+    for cfg in layout["configById"].values():
+        paths += [p["value"] for p in cfg.get("paths", [])]
+        if "topicPath" in cfg:
+            paths.append(cfg["topicPath"])
+    return paths
+
+
+def test_foxglove_navigation_layout_has_map_image_plots_on_topics_the_run_has(dated_run):
     layout = json.loads((DOCS / "foxglove-navigation-layout.json").read_text())
-    text = json.dumps(layout)
     panels = layout["configById"]
-    kinds = {k.split("!")[0] for k in panels}
-    assert {"Map", "Image", "Plot"} <= kinds
-    used = {t for t in T.ALL_TOPICS if t in text}
-    assert {T.ESTIMATE_FIX.topic, T.TRUTH_FIX.topic, T.IMAGE.topic, T.FUSION.topic} <= used
+    assert {"Map", "Image", "Plot"} <= {k.split("!")[0] for k in panels}
+    assert set(_leaves(layout["layout"])) == set(panels)  # every panel placed and configured
+    assert panels["Image!mlauvv-camera"]["imageMode"]["imageTopic"] == T.IMAGE.topic
+    assert panels["Map!mlauvv-map"]["followTopic"] == T.ESTIMATE_FIX.topic
+    # Every plotted field exists in the messages of a real run.
+    path, _ = dated_run
+    with open(path, "rb") as fh:
+        first = {}
+        for _, ch, m in make_reader(fh).iter_messages():
+            if ch.message_encoding == "json":
+                first.setdefault(ch.topic, json.loads(m.data))
+    paths = _message_paths(layout)
+    assert len(paths) >= 5
+    for p in paths:
+        topic, field = p.split(".", 1)
+        assert field in first[topic], p
 
-    # Every panel of the layout tree is configured.
-    def leaves(node):
-        if isinstance(node, str):
-            return [node]
-        return leaves(node["first"]) + leaves(node["second"])
 
-    assert set(leaves(layout["layout"])) == set(panels)
+def test_foxglove_landing_layout_uses_the_landing_topics():
+    from mlauvv.framework.runlog import landing_topics as L
+
+    layout = json.loads((DOCS / "foxglove-landing-layout.json").read_text())
+    panels = layout["configById"]
+    assert set(_leaves(layout["layout"])) == set(panels)
+    assert panels["Image!mlauvv-left"]["imageMode"]["imageTopic"] == L.LEFT_IMAGE.topic
+    props = {t.topic: t.schema["properties"] for t in L.LANDING_TOPICS}
+    for p in _message_paths(layout):
+        topic, field = p.split(".", 1)
+        assert field in props[topic], p
