@@ -12,7 +12,7 @@ from mcap.reader import make_reader
 from mlauvv.cli import main
 from mlauvv.datasets import load_flight
 from mlauvv.datasets.rosbag import bag_kind, heading_from_quaternion
-from mlauvv.datasets.rosbag_flight import import_bag
+from mlauvv.datasets.rosbag_import import import_bag
 from mlauvv.errors import DataError, InputError
 from rosbag_helpers import T0_NS, synthetic_bag
 

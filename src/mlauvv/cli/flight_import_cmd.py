@@ -138,7 +138,7 @@ def _import_bag(bag, out, topics, reference, crs, altitude, ground, focal_mm, se
 
     from mlauvv.cli.flight_cmd import summary_table
     from mlauvv.datasets.importer import FlightImportWarning
-    from mlauvv.datasets.rosbag_flight import import_bag
+    from mlauvv.datasets.rosbag_import import import_bag
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", FlightImportWarning)  # printed below from the result

@@ -302,7 +302,7 @@ def decode_image(msg: Any, msgtype: str, *, where: str) -> np.ndarray:
         if img is None:
             raise ImageReadError(f"{where}: cannot decode compressed image ({msg.format!r})")
         if img.dtype != np.uint8:
-            img = (img >> 8).astype(np.uint8) if img.dtype == np.uint16 else img.astype(np.uint8)
+            img = (img // 256).astype(np.uint8) if img.dtype == np.uint16 else img.astype(np.uint8)
         if img.ndim == 3 and img.shape[2] == 4:
             img = cv2.cvtColor(img, cv2.COLOR_BGRA2BGR)
         return img

@@ -92,16 +92,14 @@ def land(
     params = {**getattr(sequence, "estimator_defaults", {}), **config.estimator_params}
     estimator = reg.create(config.estimator, **params)
     tracker = reg.create(config.tracker, **config.tracker_params) if config.track else None
-    if out is None:
-        log, ctx = _NoLog(), contextlib.nullcontext()
-    else:
-        from mlauvv.framework.runlog.landing_writer import LandingWriter
+    from mlauvv.framework.runlog.landing_writer import LandingWriter
 
-        log = ctx = LandingWriter(Path(out))
-    with ctx:
+    writer = LandingWriter(Path(out)) if out is not None else None
+    with writer if writer is not None else contextlib.nullcontext():
+        log = writer if writer is not None else _NoLog()
         run = _land(sequence, config, log, estimator, tracker, reg, box_mode, has_scene, on_row)
-        if out is not None:
-            log.finish(
+        if writer is not None:
+            writer.finish(
                 {
                     "format": RUN_FORMAT,
                     "version": str(RUN_VERSION),

@@ -20,6 +20,7 @@ import math
 from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -137,7 +138,9 @@ def _ring_lonlat(tracks: Tracks, i: int) -> list[list[float]] | None:
     ring = ellipse_ring(tracks.xy["estimate"][i], tracks.covariance[i])
     if ring is None or not np.isfinite(tracks.xy["estimate"][i]).all():
         return None
-    lon, lat = wgs84_transform(tracks.crs)(ring[:, 0], ring[:, 1])
+    to_ll = wgs84_transform(tracks.crs)
+    assert to_ll is not None  # run_tracks refused a run without CRS
+    lon, lat = to_ll(ring[:, 0], ring[:, 1])
     ll = np.column_stack([lon, lat])
     if signed_area(ll) < 0:  # the projection may mirror: the right-hand rule is in lon/lat
         ll = ll[::-1]
@@ -167,7 +170,7 @@ def _frame_props(tracks: Tracks, i: int) -> dict:
 
 
 def _geojson(tracks: Tracks, path: Path, every: int) -> None:
-    feats = []
+    feats: list[dict[str, Any]] = []
     for k in ("truth", "vo", "estimate"):
         segs = _segments(tracks.lonlat[k])
         if not segs:
@@ -251,8 +254,9 @@ def _kml(tracks: Tracks, path: Path, every: int) -> None:
         if math.isfinite(lon) and math.isfinite(lat):
             p = fixes.newpoint(name=f"fix {tracks.frames[i]}", coords=[(float(lon), float(lat))],
                                description=tracks.pipelines[i])  # fmt: skip
-            if tracks.utc[i] is not None:
-                p.timestamp.when = tracks.utc[i].isoformat().replace("+00:00", "Z")
+            when = tracks.utc[i]
+            if when is not None:
+                p.timestamp.when = when.isoformat().replace("+00:00", "Z")
     if every:
         ell = kml.newfolder(name="fused 95 % ellipses")
         for i in range(0, len(tracks.frames), every):

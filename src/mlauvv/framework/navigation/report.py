@@ -113,8 +113,8 @@ def _figures(run: RunData, a: dict[str, np.ndarray], ref: ReferenceMap | None) -
         "VO": [bool(v is not None and v.valid) for v in run.vo],
     }
     fig, ax = plt.subplots(figsize=(9, 1.7))
-    for j, ok in enumerate(rows.values()):
-        ok = np.asarray(ok, bool)
+    for j, flags in enumerate(rows.values()):
+        ok = np.asarray(flags, bool)
         ax.plot(t[ok], np.full(ok.sum(), j), "|", color="tab:green", ms=9)
         ax.plot(t[~ok], np.full((~ok).sum(), j), "|", color="tab:red", ms=9)
     ax.set_yticks(range(len(rows)), list(rows), fontsize=8)

@@ -8,10 +8,12 @@ last, when the summary is known; a run that stops part way leaves no file (as fo
 from __future__ import annotations
 
 import json
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 
+from mlauvv.errors import RecordingError
 from mlauvv.framework.runlog import landing_topics as L
 from mlauvv.framework.runlog.writer import RunWriter, package_versions
 
@@ -46,7 +48,7 @@ class LandingWriter(RunWriter):
         box: Any = None,
         accepted: bool | None = None,
         truth_box: Any = None,
-        candidates: list[Any] = (),
+        candidates: Sequence[Any] = (),
         chosen: Any = None,
         text: str = "",
     ) -> None:
@@ -84,6 +86,8 @@ class LandingWriter(RunWriter):
 
     def finish(self, metadata: dict[str, str]) -> None:
         """Write the ``mlauvv-landing`` record (``format``, ``version``, config, summary...)."""
+        if self._writer is None:
+            raise RecordingError(f"recording {self.path}: finish outside 'with LandingWriter'")
         data = {**metadata, "versions": json.dumps(package_versions())}
         self._writer.add_metadata(L.METADATA_NAME, data)
 
