@@ -8,6 +8,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 from pyproj import Transformer
+from rosbags.rosbag1 import Writer as Writer1
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
@@ -30,23 +31,31 @@ def synthetic_bag(
 ) -> tuple[Path, Path, object]:
     """Write the synthetic ``small`` flight of ``seed`` as a ROS 2 bag folder in ``out``.
 
-    Returns ``(bag folder, reference image, flight)``. Frames at 1 s, GNSS at 2 Hz between and
+    ``storage``: ``mcap`` or ``sqlite3`` (a rosbag2 folder), or ``ros1`` (a ROS 1 ``.bag`` file).
+    Returns ``(bag, reference image, flight)``. Frames at 1 s, GNSS at 2 Hz between and
     around them, attitude (``quaternion``: QuaternionStamped, ``imu``: Imu, ``none``) at 2 Hz.
     """
     flight = render_flight(seed=seed, preset="small", n_frames=n_frames)
-    ts = get_typestore(Stores.ROS2_HUMBLE)
+    ros1 = storage == "ros1"
+    ts = get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_HUMBLE)
     M = ts.types
+    ser = ts.serialize_ros1 if ros1 else ts.serialize_cdr
     Header, Time = M["std_msgs/msg/Header"], M["builtin_interfaces/msg/Time"]
     to_ll = Transformer.from_crs(flight.crs, "EPSG:4326", always_xy=True)
     plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
-    bag = out / f"flight_{storage}"
+    bag = out / ("flight.bag" if ros1 else f"flight_{storage}")
 
     def header(t_ns: int, frame: str = "camera"):
-        return Header(stamp=Time(sec=t_ns // 10**9, nanosec=t_ns % 10**9), frame_id=frame)
+        stamp = Time(sec=t_ns // 10**9, nanosec=t_ns % 10**9)
+        return (
+            Header(seq=0, stamp=stamp, frame_id=frame)
+            if ros1
+            else Header(stamp=stamp, frame_id=frame)
+        )
 
     recs = flight.records
     t_img = [T0_NS + round(r.timestamp * 1e9) for r in recs]
-    with Writer(bag, version=9, storage_plugin=plugin) as w:
+    with Writer1(bag) if ros1 else Writer(bag, version=9, storage_plugin=plugin) as w:
         img_type = "sensor_msgs/msg/CompressedImage" if compressed else "sensor_msgs/msg/Image"
         c_img = w.add_connection("/camera/image", img_type, typestore=ts)
         c_gnss = (
@@ -82,7 +91,7 @@ def synthetic_bag(
                     altitude=float(np.interp(t, t_s, alts)) + 100.0,
                     position_covariance=np.zeros(9), position_covariance_type=0,
                 )  # fmt: skip
-                w.write(c_gnss, t_ns, ts.serialize_cdr(fix, "sensor_msgs/msg/NavSatFix"))
+                w.write(c_gnss, t_ns, ser(fix, "sensor_msgs/msg/NavSatFix"))
             if c_att is not None:
                 h = float(np.interp(t, t_s, np.degrees(np.unwrap(np.radians(heads)))))
                 yaw = math.radians(90.0 - h)
@@ -100,18 +109,21 @@ def synthetic_bag(
                     msg = M["geometry_msgs/msg/QuaternionStamped"](
                         header=header(t_ns, "body"), quaternion=q
                     )
-                w.write(c_att, t_ns, ts.serialize_cdr(msg, att_type))
+                w.write(c_att, t_ns, ser(msg, att_type))
         cam = recs[0].camera
         for i, t_ns in enumerate(t_img):
             img = flight[i].image
             if c_info is not None and i == 0:
+                kk = np.array([cam.fx, 0, cam.cx, 0, cam.fy, cam.cy, 0, 0, 1], float)
+                mats = {"d": np.zeros(5), "k": kk, "r": np.eye(3).ravel(), "p": np.zeros(12)}
+                if ros1:  # ROS 1 spells the matrices in capitals
+                    mats = {k.upper(): v for k, v in mats.items()}
                 info = M["sensor_msgs/msg/CameraInfo"](
                     header=header(t_ns), height=cam.height, width=cam.width, distortion_model="plumb_bob",
-                    d=np.zeros(5), k=np.array([cam.fx, 0, cam.cx, 0, cam.fy, cam.cy, 0, 0, 1], float),
-                    r=np.eye(3).ravel(), p=np.zeros(12), binning_x=0, binning_y=0,
+                    **mats, binning_x=0, binning_y=0,
                     roi=M["sensor_msgs/msg/RegionOfInterest"](x_offset=0, y_offset=0, height=0, width=0, do_rectify=False),
                 )  # fmt: skip
-                w.write(c_info, t_ns, ts.serialize_cdr(info, "sensor_msgs/msg/CameraInfo"))
+                w.write(c_info, t_ns, ser(info, "sensor_msgs/msg/CameraInfo"))
             if compressed:
                 ok, buf = cv2.imencode(".png", img)
                 assert ok
@@ -125,7 +137,7 @@ def synthetic_bag(
                     header=header(t_ns), height=img.shape[0], width=img.shape[1], encoding=enc,
                     is_bigendian=0, step=img.shape[1] * ch, data=np.ascontiguousarray(rgb).ravel(),
                 )  # fmt: skip
-            w.write(c_img, t_ns, ts.serialize_cdr(msg, img_type))
+            w.write(c_img, t_ns, ser(msg, img_type))
     (out / "mapdata").mkdir(exist_ok=True)
     table = _write_reference(flight.reference, out / "mapdata")
     return bag, out / "mapdata" / table["image"], flight

@@ -11,6 +11,7 @@ from mcap.reader import make_reader
 
 from mlauvv.cli import main
 from mlauvv.datasets import load_flight
+from mlauvv.datasets.importer import FlightImportWarning
 from mlauvv.datasets.rosbag import bag_kind, heading_from_quaternion
 from mlauvv.datasets.rosbag_import import import_bag
 from mlauvv.errors import DataError, InputError
@@ -56,6 +57,7 @@ def test_flight_info_on_a_bag_says_it_is_one_and_how_to_import_it(mcap_bag, caps
         ("sqlite3", True, "imu"),
         ("mcap", True, "imu"),
         ("sqlite3", False, "quaternion"),
+        ("ros1", True, "imu"),
     ],
 )
 def test_import_streams_frames_from_the_bag_with_positions_headings_and_time(
@@ -114,11 +116,13 @@ def test_altitude_and_camera_must_come_from_somewhere(tmp_path):
     bag, _ref, _orig = synthetic_bag(tmp_path, n_frames=2, with_info=False, attitude="none")
     with pytest.raises(InputError, match="--altitude M"):
         import_bag(bag, out=tmp_path / "a.toml")
-    with pytest.raises(InputError, match="no CameraInfo"):
+    no_attitude = pytest.warns(FlightImportWarning, match="no attitude topic")
+    with no_attitude, pytest.raises(InputError, match="no CameraInfo"):
         import_bag(bag, out=tmp_path / "b.toml", altitude=60.0)
-    res, _, chosen = import_bag(
-        bag, out=tmp_path / "c.toml", altitude=60.0, focal_mm=4.0, sensor_mm=(6.0, None)
-    )
+    with pytest.warns(FlightImportWarning, match="no attitude topic"):
+        res, _, chosen = import_bag(
+            bag, out=tmp_path / "c.toml", altitude=60.0, focal_mm=4.0, sensor_mm=(6.0, None)
+        )
     cam = res.flight.records[0].camera
     assert chosen["attitude"] is None and res.flight.records[0].heading is None
     assert cam.fx == pytest.approx(4.0 / 6.0 * 360)

@@ -246,7 +246,8 @@ def read_series(
                         heading.append(heading_from_quaternion(q.x, q.y, q.z, q.w))
                 elif c.topic == topics.get("info") and k is None:
                     msg = r.deserialize(raw, c.msgtype)
-                    kk = [float(v) for v in msg.k]
+                    # ROS 2 names the camera matrix k, ROS 1 K.
+                    kk = [float(v) for v in (msg.k if hasattr(msg, "k") else msg.K)]
                     if kk[0] > 0 and kk[4] > 0:
                         k = (kk[0], kk[4], kk[2], kk[5])
                         size = (int(msg.width), int(msg.height))
