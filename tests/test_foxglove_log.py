@@ -157,3 +157,15 @@ def test_foxglove_landing_layout_uses_the_landing_topics():
     for p in _message_paths(layout):
         topic, field = p.split(".", 1)
         assert field in props[topic], p
+
+
+def test_a_crs_pyproj_does_not_know_costs_only_the_map_topics(tmp_path):
+    from mlauvv.framework.runlog.writer import RecordingWarning
+
+    fl = line_flight(2)
+    odd = Flight(fl.records, fl._loader, fl.reference, name="odd", crs="EPSG:99999999")
+    path = tmp_path / "odd.mcap"
+    with pytest.warns(RecordingWarning, match="no LocationFix topics"):
+        fly_and_record(path, odd)
+    _, msgs = _decoded(path, [T.ESTIMATE_FIX.topic, T.ESTIMATE_POSE.topic])
+    assert {t for t, _, _ in msgs} == {T.ESTIMATE_POSE.topic} and len(read_run(path)) == 2

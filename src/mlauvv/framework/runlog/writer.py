@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import math
+import warnings
 from dataclasses import asdict
 from importlib import metadata as importlib_metadata
 from pathlib import Path
@@ -21,7 +22,7 @@ from typing import Any
 import numpy as np
 from mcap.writer import CompressionType, Writer
 
-from mlauvv.errors import RecordingError
+from mlauvv.errors import GeoreferenceError, RecordingError
 from mlauvv.framework.core.steps import Step
 from mlauvv.framework.core.types import Frame, FrameRecord
 from mlauvv.framework.runlog import topics as T
@@ -177,7 +178,13 @@ class RunWriter:
         self.jpeg_quality = int(jpeg_quality)
         self.max_particles = int(max_particles)
         fl = self.metadata.get("flight") or {}
-        self._to_wgs84 = wgs84_transform(fl.get("crs"))
+        try:
+            self._to_wgs84 = wgs84_transform(fl.get("crs"))
+        except GeoreferenceError as exc:
+            # A CRS pyproj does not know only costs the map topics, not the run.
+            warnings.warn(f"recording {path}: no LocationFix topics: {exc}", RecordingWarning,
+                          stacklevel=2)  # fmt: skip
+            self._to_wgs84 = None
         self._t0_ns = int(fl.get("time_origin_ns") or 0)
         origin = self.metadata.get("local_origin")
         self._origin = None if origin is None else np.asarray(origin, float).reshape(2)
