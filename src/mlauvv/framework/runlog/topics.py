@@ -2,8 +2,11 @@
 
 Protobuf topics use Foxglove's well-known schemas (``foxglove-schemas-protobuf``) so that
 Foxglove shows images and positions without configuration; the others are JSON with a JSON
-Schema. Log time of every message is the frame's time (``timestamp`` seconds -> ns), never the
-wall clock. Positions in JSON are map metres in the flight's CRS; ``PoseInFrame`` positions are
+Schema; each schema is written once, however many channels share it. Log time of every message
+is the frame's time (``timestamp`` seconds -> ns) plus the flight's time origin when it is known
+(``flight.time_origin_ns`` of the run metadata: Foxglove then shows the day it flew), never the
+wall clock. ``LocationFix.heading`` is radians clockwise from north: the frame's heading prior
+for the truth, the heading the fix found (else the prior) for the estimate. Positions in JSON are map metres in the flight's CRS; ``PoseInFrame`` positions are
 metres in the local frame ``LOCAL_FRAME`` (x east, y north, origin ``flight.local_origin`` of the
 run metadata).
 """
@@ -77,8 +80,10 @@ class ProtoTopic:
 
 
 IMAGE = ProtoTopic("/camera/image", CompressedImage, "decimated camera frame (JPEG)")
-TRUTH_FIX = ProtoTopic("/truth/location", LocationFix, "ground truth, WGS84 (UTM flights)")
-ESTIMATE_FIX = ProtoTopic("/estimate/location", LocationFix, "fused estimate, WGS84")
+TRUTH_FIX = ProtoTopic("/truth/location", LocationFix, "ground truth, WGS84, heading prior")
+ESTIMATE_FIX = ProtoTopic(
+    "/estimate/location", LocationFix, "fused estimate, WGS84, covariance, heading"
+)
 TRUTH_POSE = ProtoTopic("/truth/pose", PoseInFrame, "ground truth in the local metric frame")
 ESTIMATE_POSE = ProtoTopic("/estimate/pose", PoseInFrame, "fused estimate, local metric frame")
 
