@@ -183,3 +183,54 @@ def test_manifest_with_a_bag_needs_its_topic_and_size(mcap_bag, tmp_path):
     (tmp_path / "bad_poses.csv").write_text(res.poses_csv.read_text())
     with pytest.raises(DataError, match="bag and topic go together"):
         load_flight(bad)
+
+
+def _image_msg(arr, encoding, *, bigendian=0):
+    from rosbags.typesys import Stores, get_typestore
+
+    M = get_typestore(Stores.ROS2_HUMBLE).types
+    h, w = arr.shape[:2]
+    header = M["std_msgs/msg/Header"](
+        stamp=M["builtin_interfaces/msg/Time"](sec=1, nanosec=0), frame_id="c"
+    )
+    raw = np.ascontiguousarray(arr)
+    return M["sensor_msgs/msg/Image"](header=header, height=h, width=w, encoding=encoding,
+                                      is_bigendian=bigendian, step=raw.strides[0],
+                                      data=raw.view(np.uint8).ravel())  # fmt: skip
+
+
+def test_raw_image_encodings_decode_to_opencv_order():
+    import cv2
+
+    from mlauvv.datasets.rosbag_image import decode_image
+    from mlauvv.errors import ImageReadError
+
+    rng = np.random.default_rng(0)
+    bgr = rng.integers(0, 256, (6, 8, 3), dtype=np.uint8)
+    T = "sensor_msgs/msg/Image"
+    np.testing.assert_array_equal(decode_image(_image_msg(bgr, "bgr8"), T, where="x"), bgr)
+    np.testing.assert_array_equal(
+        decode_image(_image_msg(bgr[:, :, ::-1], "rgb8"), T, where="x"), bgr
+    )
+    rgba = np.dstack([bgr[:, :, ::-1], np.full((6, 8), 255, np.uint8)])
+    np.testing.assert_array_equal(decode_image(_image_msg(rgba, "rgba8"), T, where="x"), bgr)
+    m16 = rng.integers(0, 65536, (6, 8), dtype=np.uint16)
+    np.testing.assert_array_equal(
+        decode_image(_image_msg(m16, "mono16"), T, where="x"), (m16 >> 8).astype(np.uint8)
+    )
+    big = m16.astype(">u2")
+    np.testing.assert_array_equal(
+        decode_image(_image_msg(big, "mono16", bigendian=1), T, where="x"),
+        (m16 >> 8).astype(np.uint8),
+    )
+    bayer = rng.integers(0, 256, (6, 8), dtype=np.uint8)
+    want = cv2.cvtColor(bayer, cv2.COLOR_BayerBG2BGR)
+    np.testing.assert_array_equal(
+        decode_image(_image_msg(bayer, "bayer_rggb8"), T, where="x"), want
+    )
+    with pytest.raises(ImageReadError, match="encoding 'yuv422' is not supported"):
+        decode_image(_image_msg(bayer, "yuv422"), T, where="x")
+    short = _image_msg(bayer, "mono8")
+    short.height = 60
+    with pytest.raises(ImageReadError, match="image 8x60"):
+        decode_image(short, T, where="x")

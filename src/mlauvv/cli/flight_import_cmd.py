@@ -97,6 +97,12 @@ def import_command(
 
     sensor = parse_sensor(sensor_mm)
     if bag_kind(folder) is not None:
+        folder_only = {"--frames": frames, "--poses": poses, "--interval": interval}
+        given = [k for k, v in folder_only.items() if v is not None] + (
+            ["--chain-headings"] if chain else []
+        )
+        if given:
+            raise InputError(f"{', '.join(given)}: for folders of frames; {folder} is a ROS bag")
         topics = {"image": image_topic, "gnss": gnss_topic, "info": info_topic,
                   "attitude": attitude_topic}  # fmt: skip
         _import_bag(folder, out, topics, reference, crs, altitude, ground_elevation,
