@@ -74,7 +74,11 @@ def test_land_log_opens_in_foxglove_with_left_image_box_and_safe_area(run):
     assert len(names) == len(set(names))  # each schema once
     assert [s for _, s, _ in images] == ["foxglove.CompressedImage"] * 4
     assert [s for _, s, _ in anns] == ["foxglove.ImageAnnotations"] * 4
-    assert [t for t, _, _ in images] == [t for t, _, _ in anns] == [0, 100_000_000, 200_000_000, 300_000_000]
+    assert (
+        [t for t, _, _ in images]
+        == [t for t, _, _ in anns]
+        == [0, 100_000_000, 200_000_000, 300_000_000]
+    )
     import cv2
     import numpy as np
 
