@@ -1,9 +1,11 @@
 """Reading mlauvv MCAP runs back (:func:`read_run`) (re-fusing them is :mod:`mlauvv.framework.navigation.replay`).
 
-The file is read record by record with ``mcap``'s stream reader, validating chunk CRCs, so a
-run killed midway, or damaged, yields every frame before the damage (with a
-:class:`RecordingWarning`), while a file that is not MCAP, or an MCAP that is not an mlauvv
-run, raises :class:`~mlauvv.errors.RecordingError` naming the file.
+The file is read record by record (:mod:`~mlauvv.framework.runlog.recover`), validating chunk
+CRCs and skipping a damaged chunk to go on with the next, so a run killed midway, or damaged,
+yields every complete frame that survives (with a :class:`RecordingWarning`), while a file that
+is not MCAP, an MCAP that is not an mlauvv run, or a message or metadata that does not match
+its schema (:mod:`~mlauvv.framework.runlog.checks`; the metadata also carries a SHA-256) raises
+:class:`~mlauvv.errors.RecordingError` naming the file and the record.
 """
 
 from __future__ import annotations
@@ -15,17 +17,20 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from mcap.records import Channel, Footer, Message, Metadata
-from mcap.stream_reader import StreamReader
+from mcap.records import Channel, Message, Metadata
 
-from mlauvv.errors import RecordingError
+from mlauvv.errors import MlauvvError, RecordingError
 from mlauvv.framework.core.steps import Choice, Fault, Step
 from mlauvv.framework.core.types import Measurement
+from mlauvv.framework.runlog import checks
 from mlauvv.framework.runlog import topics as T
 from mlauvv.framework.runlog.codec import _unmat, _unnum, _unvec, decode_measurement
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 START_METADATA = "mlauvv.start"
+CHANNELS_METADATA = "mlauvv.channels"
+"""Topic -> channel id, outside any chunk (channel records live in the first chunk)."""
+METADATA_HASH_KEY = "sha256"
 
 
 class RecordingWarning(UserWarning):
@@ -57,6 +62,8 @@ class RunData:
     stage_ms: list[dict[str, float]] = field(default_factory=list)
     fusion: list[dict[str, Any]] = field(default_factory=list)
     truncated: bool = False
+    seqs: list[int] = field(default_factory=list)
+    """The ``seq`` of each frame recovered (0, 1, ... unless frames were lost to damage)."""
 
     def __len__(self) -> int:
         return len(self.frames)
@@ -109,22 +116,29 @@ class RunData:
 
 
 def _scan(path: Path, handle) -> tuple[bool, str]:
-    """Call ``handle(record)`` on every record before the end or the first fault.
+    """Call ``handle(record)`` on every record that can be read, skipping damaged chunks.
 
     Returns ``(complete, error)``. Records are not kept: a long run's images stream past.
     """
-    error, complete = "", False
-    with open(path, "rb") as fh:
-        try:
-            for rec in StreamReader(fh, validate_crcs=True).records:
-                handle(rec)
-                if isinstance(rec, Footer):
-                    complete = True
-        # A killed run ends anywhere: inside a record, a chunk (CRC/zstd fails) or the footer.
-        # Whatever the reader raised, everything before it is good.
-        except Exception as exc:
-            error = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
-    return complete and not error, error
+    from mlauvv.framework.runlog.recover import scan
+
+    res = scan(path, handle)
+    error = res.error
+    if len(res.damaged) > 1:
+        error = f"{error}; {len(res.damaged)} damaged stretches skipped"
+    return res.complete, error
+
+
+def _check_hash(p: Path, meta: dict[str, str]) -> None:
+    from mlauvv.framework.runlog.writer import metadata_hash
+
+    want = meta.pop(METADATA_HASH_KEY, None)
+    if want is not None and want != metadata_hash(meta):
+        raise RecordingError(
+            f"{p}: the '{T.METADATA_NAME}' run metadata does not match its SHA-256 (damaged or "
+            "edited); refusing to replay it",
+            path=p,
+        )
 
 
 def read_run(path: str | Path) -> RunData:
@@ -145,21 +159,32 @@ def read_run(path: str | Path) -> RunData:
     found: dict[str, dict[str, str]] = {}
     topics: dict[int, str] = {}
     by_topic: dict[str, list[dict]] = {t.topic: [] for t in T.JSON_TOPICS}
+    pending: list[Message] = []  # messages read before their channel (its chunk was damaged)
 
     def handle(rec: Any) -> None:
         if isinstance(rec, Metadata):
             if rec.name == T.METADATA_NAME and rec.metadata.get("format") == T.RUN_FORMAT:
-                found["run"] = dict(rec.metadata)
+                found.setdefault("run", dict(rec.metadata))
             elif rec.name == START_METADATA:
-                found["start"] = dict(rec.metadata)
+                found.setdefault("start", dict(rec.metadata))
+            elif rec.name == CHANNELS_METADATA:
+                for topic, cid in rec.metadata.items():
+                    if cid.isdigit() and topic in T.ALL_TOPICS:
+                        topics.setdefault(int(cid), topic)
         elif isinstance(rec, Channel):
             topics[rec.id] = rec.topic
         elif isinstance(rec, Message):
             topic = topics.get(rec.channel_id)
-            if topic in by_topic:
-                by_topic[topic].append(json.loads(rec.data))
+            if topic is None:
+                pending.append(rec)
+            elif topic in by_topic:
+                by_topic[topic].append(checks.message(p, topic, rec.data, rec.log_time))
 
     complete, error = _scan(p, handle)
+    for rec in pending:
+        topic = topics.get(rec.channel_id)
+        if topic in by_topic:
+            by_topic[topic].append(checks.message(p, topic, rec.data, rec.log_time))
     meta, start_md = found.get("run"), found.get("start", {})
     if meta is None and error:
         raise RecordingError(
@@ -173,76 +198,128 @@ def read_run(path: str | Path) -> RunData:
             f"with format {T.RUN_FORMAT!r})",
             path=p,
         )
-    version = int(meta.pop("version", "0"))
+    _check_hash(p, meta)
+    raw_version = meta.pop("version", "0")
+    if not raw_version.isdigit() or len(raw_version) > 6:
+        raise RecordingError(f"{p}: run metadata 'version' is {raw_version!r}, not a number",
+                             path=p)  # fmt: skip
+    version = int(raw_version)
     if version > T.RUN_VERSION:
         raise RecordingError(f"{p}: run format version {version} is newer than this mlauvv's "
                              f"({T.RUN_VERSION}); upgrade mlauvv", path=p)  # fmt: skip
     meta.pop("format", None)
-    try:
-        md = {k: json.loads(v) for k, v in meta.items()}
-    except json.JSONDecodeError as exc:
-        raise RecordingError(f"{p}: run metadata is not valid JSON: {exc}", path=p) from exc
+    md = {k: checks.metadata_value(p, k, v) for k, v in meta.items()}
+    checks.check_metadata(p, md)
     run = _assemble(p, md, start_md, by_topic)
-    if not complete:
+    missing = _missing(run, md)
+    if not complete or missing:
         run.truncated = True
+        what = "incomplete run" if complete else f"truncated or damaged MCAP ({error or 'no footer'})"
+        gap = f"; frames missing or incomplete: {missing}" if missing else ""
         warnings.warn(
-            f"{p}: truncated or damaged MCAP ({error or 'no footer'}); recovered "
-            f"{len(run)} complete frames",
+            f"{p}: {what}{gap}; recovered {len(run)} complete frames",
             RecordingWarning,
             stacklevel=2,
         )
     return run
 
 
-def _assemble(p: Path, md: dict, start_md: dict, by_topic: dict[str, list[dict]]) -> RunData:
-    def index(topic: str) -> dict[int, dict]:
-        return {int(m["seq"]): m for m in by_topic[topic]}
+def _missing(run: RunData, md: dict) -> str:
+    """Sequence numbers absent below the last one recovered (or below the flight's length)."""
+    total = (md.get("flight") or {}).get("n_frames")
+    seqs = run.seqs
+    top = max(seqs[-1] + 1 if seqs else 0, 0)
+    gone = sorted(set(range(top)) - set(seqs))
+    if not gone:
+        return ""
+    shown = ", ".join(map(str, gone[:8])) + (", ..." if len(gone) > 8 else "")
+    of = f" of {total}" if isinstance(total, int) else ""
+    return f"{len(gone)}{of} (seq {shown})"
 
-    fr, fus, fix, vo, dec = (index(t.topic) for t in (T.FRAME, T.FUSION, T.FIX, T.VO, T.DECISION))
-    n = 0
-    while n in fus and n in fr and n in fix and n in dec:
-        n += 1
-    start = _unvec(json.loads(start_md["start"])) if "start" in start_md else None
-    origin = start_md.get("local_origin")
-    run = RunData(p, md, start, None if origin is None else _unvec(json.loads(origin)))
-    run.frames = [int(fr[i]["frame"]) for i in range(n)]
-    run.names = [str(fr[i].get("name", "")) for i in range(n)]
-    run.timestamps = np.array([float(fr[i]["timestamp"]) for i in range(n)], dtype=float)
+
+def _index(p: Path, topic: str, messages: list[dict]) -> dict[int, dict]:
+    out: dict[int, dict] = {}
+    for m in messages:
+        seq = int(m["seq"])
+        if seq in out:
+            raise RecordingError(f"{p}: {topic} seq {seq} appears twice", path=p)
+        out[seq] = m
+    return out
+
+
+def _assemble(p: Path, md: dict, start_md: dict, by_topic: dict[str, list[dict]]) -> RunData:
+    fr, fus, fix, vo, dec = (
+        _index(p, t.topic, by_topic[t.topic]) for t in (T.FRAME, T.FUSION, T.FIX, T.VO, T.DECISION)
+    )
+    # A frame is complete when its four required messages survived (a damaged chunk can take
+    # some frames out of the middle; the later ones are still used, and the gap is reported).
+    seqs = sorted(set(fus) & set(fr) & set(fix) & set(dec))
+    start = _start_value(p, start_md, "start")
+    origin = _start_value(p, start_md, "local_origin")
+    run = RunData(p, md, start, origin)
+    run.seqs = seqs
+    try:
+        _fill(run, seqs, fr, fus, fix, vo, dec, by_topic[T.FAULT.topic])
+    except (MlauvvError, ValueError, TypeError, KeyError) as exc:
+        # The schemas let through only what these conversions read; this names a case they
+        # missed instead of showing a traceback.
+        raise RecordingError(f"{p}: a frame's messages do not fit together: {exc}", path=p) from exc
+    return run
+
+
+def _start_value(p: Path, start_md: dict, key: str) -> np.ndarray | None:
+    if key not in start_md:
+        return None
+    v = checks.metadata_value(p, f"{START_METADATA}.{key}", start_md[key])
+    from mlauvv.framework.core.validate import check_schema
+
+    check_schema(v, checks.START_SCHEMA, where=f"{p}: {START_METADATA} {key!r}",
+                 error=RecordingError)  # fmt: skip
+    return _unvec(v)
+
+
+def _fill(run: RunData, seqs, fr, fus, fix, vo, dec, fault_msgs) -> None:
+    n = len(seqs)
+    run.frames = [int(fr[i]["frame"]) for i in seqs]
+    run.names = [str(fr[i].get("name", "")) for i in seqs]
+    run.timestamps = np.array([float(fr[i]["timestamp"]) for i in seqs], dtype=float)
     nan2 = [None, None]
-    run.truth = np.array([_unvec(fr[i]["truth"] or nan2) for i in range(n)]).reshape(n, 2)
-    run.estimate = np.array([_unvec(fus[i]["mean"]) for i in range(n)]).reshape(n, 2)
-    run.covariance = np.array([_unmat(fus[i]["covariance"]) for i in range(n)]).reshape(n, 2, 2)
+    run.truth = np.array([_unvec(fr[i]["truth"] or nan2) for i in seqs]).reshape(n, 2)
+    run.estimate = np.array([_unvec(fus[i]["mean"]) for i in seqs]).reshape(n, 2)
+    run.covariance = np.array(
+        [_unmat(fus[i]["covariance"] or [nan2, nan2]) for i in seqs]
+    ).reshape(n, 2, 2)
     run.prediction = np.array(
-        [_unvec(fus[i].get("prediction") or fus[i]["mean"]) for i in range(n)]
+        [_unvec(fus[i].get("prediction") or fus[i]["mean"]) for i in seqs]
     ).reshape(n, 2)
-    run.ess = np.array([_unnum(fus[i].get("ess")) for i in range(n)], dtype=float)
-    run.status = [str(fus[i].get("status", "")) for i in range(n)]
-    run.fusion = [fus[i] for i in range(n)]
-    run.fixes = [decode_measurement(fix[i]) for i in range(n)]
-    run.vo = [decode_measurement(vo[i]) if i in vo else None for i in range(n)]
+    run.ess = np.array([_unnum(fus[i].get("ess")) for i in seqs], dtype=float)
+    run.status = [str(fus[i].get("status", "")) for i in seqs]
+    run.fusion = [fus[i] for i in seqs]
+    run.fixes = [decode_measurement(fix[i]) for i in seqs]
+    run.vo = [decode_measurement(vo[i]) if i in vo else None for i in seqs]
     run.vo_raw = [
-        decode_measurement(vo[i]["raw"]) if vo.get(i, {}).get("raw") else None for i in range(n)
+        decode_measurement(vo[i]["raw"]) if vo.get(i, {}).get("raw") else None for i in seqs
     ]
-    run.stage_ms = [dict(fr[i].get("stage_ms") or {}) for i in range(n)]
-    for i in range(n):
+    run.stage_ms = [dict(fr[i].get("stage_ms") or {}) for i in seqs]
+    for i in seqs:
         d = dec[i]
         names = tuple(d.get("feature_order") or d.get("features") or ())
         feats = d.get("features") or {}
         run.choices.append(
             Choice(
                 pipeline=str(d["pipeline"]),
-                features=np.array([_unnum(feats[k]) for k in names]) if names else None,
+                features=np.array([_unnum(feats.get(k)) for k in names]) if names else None,
                 feature_names=names,
                 probabilities={k: _unnum(v) for k, v in (d.get("probabilities") or {}).items()},
                 runtime_ms=_unnum(d.get("runtime_ms")),
             )
         )
+    kept = set(seqs)
     run.faults = [
         Fault(int(f["frame"]), str(f["stage"]), str(f.get("plugin", "")), str(f["error"]))
-        for f in by_topic[T.FAULT.topic]
-        if int(f.get("seq", 0)) < n
+        for f in fault_msgs
+        if int(f.get("seq", 0)) in kept
     ]
     if run.start is None and n:
         # The navigator's default start is the first frame's truth.
         run.start = run.truth[0].copy() if np.isfinite(run.truth[0]).all() else None
-    return run

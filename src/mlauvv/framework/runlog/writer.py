@@ -11,6 +11,7 @@ objects bit for bit and replaying them reproduces the logged estimates exactly.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import warnings
@@ -23,6 +24,7 @@ import numpy as np
 from mcap.writer import CompressionType, Writer
 
 from mlauvv.errors import GeoreferenceError, RecordingError
+from mlauvv.framework.core import safeio
 from mlauvv.framework.core.steps import Step
 from mlauvv.framework.core.types import Frame, FrameRecord
 from mlauvv.framework.runlog import topics as T
@@ -36,7 +38,9 @@ from mlauvv.framework.runlog.codec import (
 )
 from mlauvv.framework.runlog.geo import time_origin_ns, wgs84_transform
 from mlauvv.framework.runlog.reader import (
+    CHANNELS_METADATA,
     MCAP_MAGIC,
+    METADATA_HASH_KEY,
     START_METADATA,
     RecordingWarning,
     RunData,
@@ -118,7 +122,22 @@ def _log_time(step: Step, seq: int, origin_ns: int = 0) -> int:
             f"recording: frame {step.frame} ({step.name}) has timestamp {t}; MCAP log time must "
             "be a finite, non-negative number of seconds"
         )
-    return origin_ns + round(t * 1e9)
+    ns = origin_ns + round(t * 1e9)
+    if ns >= 2**64:
+        raise RecordingError(
+            f"recording: frame {step.frame} ({step.name}) has timestamp {t:g} s, past MCAP's "
+            "unsigned 64-bit nanoseconds (year 2554); was it given in ms or ns?"
+        )
+    return ns
+
+
+def metadata_hash(data: dict[str, str]) -> str:
+    """SHA-256 over the run metadata record (sorted key/value pairs, without the hash itself).
+
+    MCAP has no checksum over metadata records; with this a flipped byte is refused, not read.
+    """
+    body = json.dumps({k: v for k, v in data.items() if k != METADATA_HASH_KEY}, sort_keys=True)
+    return hashlib.sha256(body.encode()).hexdigest()
 
 
 def _quat_from_heading(heading: float | None) -> tuple[float, float, float, float]:
@@ -162,10 +181,17 @@ class RunWriter:
         image_max_side: int = 360,
         jpeg_quality: int = 80,
         max_particles: int = 0,
+        flush_every: int = 1,
     ) -> None:
         if not isinstance(metadata, dict):
             raise RecordingError(f"recording {path}: metadata must be a dict")
-        if chunk_size < 1 or image_every < 0 or image_max_side < 8 or max_particles < 0:
+        if (
+            chunk_size < 1
+            or image_every < 0
+            or image_max_side < 8
+            or max_particles < 0
+            or flush_every < 0
+        ):
             raise RecordingError(
                 f"recording {path}: need chunk_size >= 1, image_every >= 0, "
                 "image_max_side >= 8, max_particles >= 0"
@@ -186,6 +212,9 @@ class RunWriter:
                           stacklevel=2)  # fmt: skip
             self._to_wgs84 = None
         self._t0_ns = int(fl.get("time_origin_ns") or 0)
+        self.flush_every = int(flush_every)
+        self._out: safeio.AtomicOutput | None = None
+        self.kept: Path | None = None
         origin = self.metadata.get("local_origin")
         self._origin = None if origin is None else np.asarray(origin, float).reshape(2)
         self._fh = None
@@ -199,17 +228,29 @@ class RunWriter:
         return self
 
     def __exit__(self, exc_type: Any, *exc: Any) -> None:
-        self.close()
-        if exc_type is not None:
-            # The run did not finish: a complete-looking log of part of it would replay as if
-            # it were the whole flight, so none is left behind.
-            self.path.unlink(missing_ok=True)
+        interrupted = exc_type is not None and issubclass(
+            exc_type, KeyboardInterrupt | safeio.Interrupted
+        )
+        if exc_type is None or interrupted:
+            self.close(partial=interrupted or safeio.interrupt_signal() is not None)
+            return
+        # The run failed: a complete-looking log of part of it would replay as if it were the
+        # whole flight, so the temporary file goes and what was at ``path`` stays.
+        try:
+            self._finish_writer()
+        finally:
+            if self._out is not None:
+                self._out.discard()
+                self._out = None
 
     def open(self) -> None:
         try:
-            self.path.parent.mkdir(parents=True, exist_ok=True)
-            self._fh = open(self.path, "wb")
+            self._out = safeio.AtomicOutput(self.path)
+            self._fh = open(self._out.tmp, "wb")
         except OSError as exc:
+            if self._out is not None:
+                self._out.discard()
+                self._out = None
             raise RecordingError(f"recording: cannot write {self.path}: {exc}") from exc
         self._writer = Writer(
             self._fh, chunk_size=self.chunk_size, compression=CompressionType.ZSTD
@@ -225,6 +266,7 @@ class RunWriter:
     def _write_header(self) -> None:
         data = {"format": T.RUN_FORMAT, "version": str(T.RUN_VERSION)}
         data.update({k: json.dumps(v, sort_keys=True) for k, v in self.metadata.items()})
+        data[METADATA_HASH_KEY] = metadata_hash(data)
         self._writer.add_metadata(T.METADATA_NAME, data)
 
     def _register(self, topics) -> None:
@@ -241,14 +283,37 @@ class RunWriter:
             if key not in schemas:  # one schema record per message type, shared by its channels
                 schemas[key] = self._writer.register_schema(key[0], key[1], data)
             self._channels[t.topic] = self._writer.register_channel(t.topic, enc, schemas[key])
+        # Channel records live in the first chunk; this copy outside any chunk lets a reader
+        # use later chunks when that one is damaged.
+        self._writer.add_metadata(
+            CHANNELS_METADATA, {topic: str(cid) for topic, cid in self._channels.items()}
+        )
 
-    def close(self) -> None:
-        if self._writer is not None:
-            self._writer.finish()
+    def _finish_writer(self) -> None:
+        try:
+            if self._writer is not None:
+                self._writer.finish()
+        finally:
             self._writer = None
-        if self._fh is not None:
-            self._fh.close()
-            self._fh = None
+            if self._fh is not None:
+                self._fh.close()
+                self._fh = None
+
+    def close(self, *, partial: bool = False) -> None:
+        """Finish the file (summary and footer) and move it into place.
+
+        ``partial``: the run was interrupted; see :meth:`safeio.AtomicOutput.keep`.
+        """
+        try:
+            self._finish_writer()
+        except BaseException:
+            if self._out is not None:
+                self._out.discard()
+                self._out = None
+            raise
+        if self._out is not None:
+            self.kept = self._out.keep() if partial else self._out.commit()
+            self._out = None
 
     # messages ------------------------------------------------------------------
     def _json(self, topic: str, t_ns: int, payload: dict[str, Any]) -> None:
@@ -313,6 +378,9 @@ class RunWriter:
         # /fusion/state goes last: a frame whose fusion message was read is complete.
         self._json(T.FUSION.topic, t_ns, self._fusion_payload(step, index, fuser))
         self.n_frames += 1
+        if self.flush_every and self.n_frames % self.flush_every == 0:
+            # Ends the chunk: a run killed now reads back up to this frame (mcap >= 1.2).
+            getattr(self._writer, "flush", self._fh.flush)()
         self._fh.flush()
 
     def _write_start(self, step: Step, start: Any) -> None:
