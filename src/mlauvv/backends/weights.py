@@ -85,9 +85,11 @@ def network_from_dict(doc: object, *, source: str = "<dict>") -> EdgeMLP:
 
 def save_network(net: EdgeMLP, path: str | Path) -> Path:
     """Write ``net`` as a weights JSON file; returns the path."""
+    from mlauvv.framework.core.safeio import atomic_path
+
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(network_to_dict(net), indent=1) + "\n", encoding="utf-8")
+    with atomic_path(path) as tmp:
+        tmp.write_text(json.dumps(network_to_dict(net), indent=1) + "\n", encoding="utf-8")
     return path
 
 

@@ -97,7 +97,6 @@ _python_formatwarning = warnings.formatwarning
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point: run the CLI, turning :class:`MlauvvError` into one line and exit code 2."""
-    _load_commands()
     saved, warnings.formatwarning = warnings.formatwarning, _format_warning
     try:
         return _run(argv)
@@ -106,8 +105,16 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _run(argv: list[str] | None) -> int:
+    from mlauvv.framework.core.safeio import Interrupted, Terminated, kept, terminate_cleanly
+
+    kept.clear()
     try:
-        app(args=argv, prog_name="mlauvv", standalone_mode=False)
+        with terminate_cleanly():
+            _load_commands()
+            app(args=argv, prog_name="mlauvv", standalone_mode=False)
+    except Interrupted as exc:
+        err_console.print(f"[bold yellow]{escape(str(exc))}[/]", highlight=False, soft_wrap=True)
+        return exc.exit_code
     except MlauvvError as exc:
         err_console.print(
             f"[bold red]error:[/] {escape(str(exc))}", highlight=False, soft_wrap=True
@@ -124,9 +131,17 @@ def _run(argv: list[str] | None) -> int:
         return exc.exit_code
     except SystemExit as exc:  # typer's --show-completion / --install-completion exit this way
         return exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
-    except typer.Abort:
-        err_console.print("aborted")
-        return 130
+    except (typer.Abort, KeyboardInterrupt, Terminated) as exc:
+        # A second signal, or one outside a frame loop: open outputs were closed by their
+        # context managers on the way out; the temporary files of unfinished ones are gone.
+        what = ", ".join(map(str, kept)) or "nothing"
+        err_console.print(
+            f"interrupted: stopped at once; kept (readable up to the last complete frame): "
+            f"{escape(what)}; unfinished outputs were not written",
+            highlight=False,
+            soft_wrap=True,
+        )
+        return 143 if isinstance(exc, Terminated) else 130
     except Exception as exc:
         # Usage errors of the (possibly vendored) click: they know how to show themselves.
         show, code = getattr(exc, "show", None), getattr(exc, "exit_code", None)

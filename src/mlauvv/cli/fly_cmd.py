@@ -14,6 +14,7 @@ from mlauvv.cli import app, console
 from mlauvv.cli.options import parse_params
 from mlauvv.datasets.flightsource import parse_flight_source
 from mlauvv.errors import ConfigError
+from mlauvv.framework.core import safeio
 from mlauvv.framework.core.registry import registries
 from mlauvv.framework.core.types import Flight
 from mlauvv.framework.navigation.fly import (
@@ -157,17 +158,31 @@ def fly_and_report(
             progress=lambda _i: bar.advance(task),
         )
     if plot is not None:
+        if result.interrupted and plot.exists():
+            plot = safeio.partial_path(plot)  # the plot of a complete run stays
         plot_trajectory(result.log, plot, title=flight.name, extra=None)
     if as_json:
         from mlauvv.cli.jsonout import emit
 
-        emit("fly", fly_json(result, flight, out=out, plot=plot))
-        return result
-    print_result(result, flight)
-    if plot is not None:
-        console.print(f"trajectory plot: {plot}")
-    if out is not None:
-        console.print(f"run log: {out}")
+        emit("fly", fly_json(result, flight, out=result.record_path or out, plot=plot))
+    else:
+        print_result(result, flight)
+        if plot is not None:
+            console.print(f"trajectory plot: {plot}")
+        if out is not None and not result.interrupted:
+            console.print(f"run log: {out}")
+    if result.interrupted:
+        n = len(result.log.truth)
+        kept = []
+        if out is not None:
+            kept.append(f"run log {result.record_path or out} ({n} complete frames, readable)")
+        if plot is not None:
+            kept.append(f"plot {plot}")
+        raise safeio.Interrupted(
+            result.interrupted,
+            f"stopped after frame {n} of {len(flight)}; kept "
+            + (" and ".join(kept) if kept else "nothing (no --out)"),
+        )
     return result
 
 
@@ -199,6 +214,18 @@ def fly_json(result: FlyResult, flight: Flight, *, out: Path | None, plot: Path 
     }
 
 
+def fly_inputs(flight: Flight, selector: str | None, table: Path | None) -> list[Path]:
+    """The files a fly run reads (outputs must not be one of them)."""
+    from mlauvv.datasets.folder import flight_files
+
+    files = flight_files(flight)
+    if table is not None:
+        files.append(Path(table))
+    if selector is not None and Path(selector).is_file():
+        files.append(Path(selector))
+    return files
+
+
 @app.command("fly")
 def fly(
     flight: str = typer.Argument(
@@ -228,6 +255,7 @@ def fly(
     out: Path = typer.Option(None, help="Write the run to this MCAP file."),
     plot: Path = typer.Option(None, help="Trajectory plot (PNG); default: beside --out."),
     as_json: bool = typer.Option(False, "--json", help="One JSON document (docs/cli-json.md)."),
+    force: bool = typer.Option(False, "--force", help="Replace an existing --out / --plot."),
 ) -> None:
     """Navigate a flight frame by frame and print the papers' Table 3 for it."""
     if not (math.isfinite(gate_chi2) and gate_chi2 >= 0):
@@ -252,6 +280,11 @@ def fly(
     )
     if plot is None and out is not None:
         plot = out.with_suffix(".png")
+        check_plot_path(plot, "--out (its plot beside it)")
+    safeio.check_outputs(
+        {"--out": out, "--plot": plot}, inputs=fly_inputs(fl, selector, table), force=force
+    )
     # The run names the flight it flew, so that 'mlauvv report' finds its reference map again.
     text = flight if flight.startswith("synthetic:") else str(Path(flight).resolve())
-    fly_and_report(fl, chooser, config, out=out, plot=plot, source_text=text, as_json=as_json)
+    with safeio.claim_outputs([out, plot]), safeio.graceful_interrupts():
+        fly_and_report(fl, chooser, config, out=out, plot=plot, source_text=text, as_json=as_json)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import numpy as np
@@ -32,6 +33,7 @@ from mlauvv.backends.weights import (
 )
 from mlauvv.cli import app, console
 from mlauvv.errors import ConfigError
+from mlauvv.framework.core import safeio
 from mlauvv.framework.evaluation.edge_timing import PAPER_TABLE2_S, textured_frame, time_operations
 
 # tables go to a wide console: columns stay whole when stdout is not a terminal
@@ -45,11 +47,28 @@ app.add_typer(mlp_app, name="mlp")
 app.add_typer(lut_app, name="lut")
 
 
+MAX_HIDDEN = 4096
+
+
+def check_weights_out(out: Path, force: bool) -> None:
+    """``out`` may be written: not the package's shipped weights, not there unless ``force``."""
+    if os.path.realpath(out) == os.path.realpath(shipped_weights_path()):
+        raise ConfigError(
+            f"--out {out} is the weights file shipped inside the installed package; write "
+            "elsewhere and pass that file as --weights"
+        )
+    safeio.check_outputs({"--out": out}, force=force)
+
+
 @mlp_app.command("train")
 def mlp_train(
     out: Path = typer.Option(
-        None, "--out", help="Weights JSON to write (default: the shipped file)."
+        ...,
+        "--out",
+        help="Weights JSON to write (the shipped weights are never replaced; pass this file "
+        "as --weights to the lut commands).",
     ),
+    force: bool = typer.Option(False, "--force", help="Replace an existing --out."),
     seed: int = typer.Option(0, min=0, help="Seed of the initial weights."),
     hidden: int = typer.Option(18, help="Hidden neurons (paper: 18)."),
     learning_rate: float = typer.Option(0.73, help="Learning rate (paper: 0.73)."),
@@ -59,6 +78,9 @@ def mlp_train(
     margin: float = typer.Option(0.8, help="Stop once every |output| >= margin and all correct."),
 ) -> None:
     """Retrain the edge MLP on the 512 labelled 3x3 patterns by back-propagation with momentum."""
+    check_weights_out(out, force)
+    if not 1 <= hidden <= MAX_HIDDEN:
+        raise ConfigError(f"--hidden must be in [1, {MAX_HIDDEN}], got {hidden}")
     res = train_edge_mlp(
         rng=np.random.default_rng(seed),
         hidden=hidden,
@@ -77,12 +99,8 @@ def mlp_train(
         f"mlauvv mlp train --seed {seed} --hidden {hidden} --learning-rate {learning_rate} "
         f"--momentum {momentum} --activation {activation} --max-epochs {max_epochs} --margin {margin}"
     )
-    if res.accuracy < 1.0 and out is None:
-        raise ConfigError(
-            f"training reached only {res.accuracy:.4f} on the 512 patterns; the shipped weights "
-            "were left unchanged (pass --out to keep this network)"
-        )
-    path = save_network(res.network, out or shipped_weights_path())
+    with safeio.claim_outputs([out]):
+        path = save_network(res.network, out)
     table = Table(title="edge MLP training", title_justify="left")
     for col in ("topology", "epochs", "MSE", "accuracy (512)", "min |output|", "file"):
         table.add_column(col)
@@ -222,6 +240,7 @@ def lut_bench(
 @mlp_app.command("search")
 def mlp_search(
     out: Path = typer.Option(..., "--out", help="Weights JSON for the best network."),
+    force: bool = typer.Option(False, "--force", help="Replace an existing --out."),
     budget: int = typer.Option(60, help="Objective evaluations (each one training run)."),
     seed: int = typer.Option(0, min=0, help="Seed of the search RNG."),
     particles: int = typer.Option(3, help="MPCA particles."),
@@ -236,6 +255,7 @@ def mlp_search(
     ),
 ) -> None:
     """MPCA search of hidden neurons, learning rate, momentum and activation (paper Table 1)."""
+    check_weights_out(out, force)
     fun = EdgeMLPFunctional(
         max_epochs=max_epochs, early_stop=early_stop, c_epochs=1.0 if early_stop else 0.0
     )

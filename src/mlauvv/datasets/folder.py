@@ -94,6 +94,34 @@ def load_flight(path: str | Path) -> Flight:
     return flight
 
 
+def flight_files(flight: Flight) -> list[Path]:
+    """Every file ``flight`` is read from: manifest, poses, frames, reference, world file, mask.
+
+    Outputs of a command are checked against these so that no run writes over its own inputs.
+    """
+    files = [Path(r.source) for r in flight.records if r.source]
+    ref = flight.reference
+    if ref is not None and ref.source:
+        from mlauvv.framework.core.georef import find_world_file
+
+        rp = Path(ref.source)
+        files.append(rp)
+        wf = find_world_file(rp)
+        if wf is not None:
+            files.append(wf)
+    manifest = (flight.metadata or {}).get("manifest")
+    if manifest:
+        files.append(Path(manifest))
+        try:
+            m = read_manifest(manifest)
+        except DataError:
+            return files
+        files.append(m.resolve(m.poses_csv))
+        if m.reference_valid not in (None, "all"):
+            files.append(m.resolve(m.reference_valid))
+    return files
+
+
 def _frame_paths(m: Manifest) -> list[Path]:
     if m.frames_files is not None:
         paths = [m.resolve(f) for f in m.frames_files]

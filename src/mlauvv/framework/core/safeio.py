@@ -37,6 +37,8 @@ __all__ = [
     "interrupt_signal",
     "partial_path",
     "signal_name",
+    "terminate_cleanly",
+    "Terminated",
 ]
 
 
@@ -54,6 +56,30 @@ class Interrupted(MlauvvError):
     @property
     def exit_code(self) -> int:
         return 128 + self.signum
+
+
+class Terminated(BaseException):
+    """SIGTERM outside a frame loop: unwinds like Ctrl-C (outputs closed), exit 143."""
+
+
+@contextlib.contextmanager
+def terminate_cleanly() -> Iterator[None]:
+    """SIGTERM unwinds the stack (``finally`` and context managers run) while inside."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handler(signum, _frame):
+        raise Terminated(signum)
+
+    saved = signal.getsignal(signal.SIGTERM)
+    if saved in (signal.SIG_DFL, None):
+        signal.signal(signal.SIGTERM, handler)
+    try:
+        yield
+    finally:
+        if saved in (signal.SIG_DFL, None):
+            signal.signal(signal.SIGTERM, signal.SIG_DFL)
 
 
 def signal_name(signum: int) -> str:
@@ -115,6 +141,8 @@ def _same(a: Path, b: Path) -> bool:
 
 # ------------------------------------------------------------------ locks
 
+kept: list[Path] = []
+"""Outputs kept partial by :meth:`AtomicOutput.keep` in this process (for the CLI's last line)."""
 _held: dict[Path, int] = {}  # real path of a lock file -> claims by this process
 _held_guard = threading.Lock()
 
@@ -239,6 +267,7 @@ class AtomicOutput:
 
     def keep(self) -> Path:
         dest = partial_path(self.target) if self.target.exists() else self.target
+        kept.append(dest)
         return self._finish(dest)
 
     def discard(self) -> None:
@@ -303,7 +332,7 @@ def graceful_interrupts() -> Iterator[None]:
 
     def handler(signum, _frame):
         if _stop["signum"] is not None:
-            raise KeyboardInterrupt
+            raise Terminated(signum) if signum == signal.SIGTERM else KeyboardInterrupt
         _stop["signum"] = signum
 
     saved = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}

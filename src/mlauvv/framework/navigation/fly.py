@@ -18,6 +18,7 @@ import numpy as np
 from mlauvv.errors import ConfigError, DataError
 from mlauvv.framework.core.metrics import ErrorStats
 from mlauvv.framework.core.registry import registries
+from mlauvv.framework.core.safeio import interrupt_signal
 from mlauvv.framework.core.types import Flight, Measurement
 from mlauvv.framework.navigation.navigator import (
     CHI2_2DOF_999,
@@ -239,9 +240,14 @@ def plot_trajectory(log: FlightLog, path: str | Path, *, title: str = "", extra=
     ax2.grid(alpha=0.3)
     fig.tight_layout()
     p = Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(p, dpi=110)
-    plt.close(fig)
+    from mlauvv.framework.core.safeio import atomic_path
+
+    try:
+        # Through a temporary file: a failed or interrupted save leaves what was at ``p``.
+        with atomic_path(p) as tmp:
+            fig.savefig(tmp, dpi=110, format=p.suffix.lstrip(".").lower() or "png")
+    finally:
+        plt.close(fig)
     return p
 
 
@@ -280,6 +286,10 @@ class FlyResult:
     frames_per_s: float
     frame_rate_hz: float | None
     stage_ms_per_frame: dict[str, float]
+    interrupted: int | None = None
+    """The signal that stopped the run after a complete frame (None: it ran to the end)."""
+    record_path: Path | None = None
+    """Where the run log was kept (the target, or beside it when interrupted over a file)."""
 
     @property
     def realtime_factor(self) -> float | None:
@@ -338,7 +348,9 @@ def run_fly(
 
     md = run_metadata(nav, flight, seed=config.seed, **(metadata or {}))
     with RunWriter(record, metadata=md) as writer:
-        return _fly(nav, flight, config, writer, progress)
+        result = _fly(nav, flight, config, writer, progress)
+    result.record_path = writer.kept
+    return result
 
 
 def _fly(nav: Navigator, flight: Flight, config: FlyConfig, writer, progress) -> FlyResult:
@@ -366,6 +378,8 @@ def _fly(nav: Navigator, flight: Flight, config: FlyConfig, writer, progress) ->
             log.start = np.asarray(nav.start_, float)
         log.add(step)
         hook(step)
+        if interrupt_signal() is not None:
+            break  # SIGINT/SIGTERM: this frame is complete and logged; stop here
     log.wall_s = time.perf_counter() - t0
     n = len(log.truth)
     if n == 0:
@@ -391,4 +405,5 @@ def _fly(nav: Navigator, flight: Flight, config: FlyConfig, writer, progress) ->
         frames_per_s=n / log.wall_s if log.wall_s > 0 else float("inf"),
         frame_rate_hz=frame_rate(flight),
         stage_ms_per_frame={k: v / n for k, v in sorted(log.stage_ms.items())},
+        interrupted=interrupt_signal(),
     )

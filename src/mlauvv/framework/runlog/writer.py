@@ -229,7 +229,7 @@ class RunWriter:
 
     def __exit__(self, exc_type: Any, *exc: Any) -> None:
         interrupted = exc_type is not None and issubclass(
-            exc_type, KeyboardInterrupt | safeio.Interrupted
+            exc_type, KeyboardInterrupt | safeio.Interrupted | safeio.Terminated
         )
         if exc_type is None or interrupted:
             self.close(partial=interrupted or safeio.interrupt_signal() is not None)
@@ -238,10 +238,20 @@ class RunWriter:
         # whole flight, so the temporary file goes and what was at ``path`` stays.
         try:
             self._finish_writer()
+        except OSError:
+            pass  # the disk that refused a message refuses the summary too; reported below
         finally:
             if self._out is not None:
                 self._out.discard()
                 self._out = None
+        err = exc[0] if exc else None
+        if isinstance(err, OSError) and err.filename is None:
+            # A failed write (disk full...) names no file by itself.
+            raise RecordingError(
+                f"recording {self.path}: {err.strerror or err}; the file was not written"
+                + (" (what was there is untouched)" if self.path.exists() else ""),
+                path=self.path,
+            ) from err
 
     def open(self) -> None:
         try:
