@@ -13,6 +13,7 @@ from rich.table import Table
 from mlauvv.cli import app, console, err_console
 from mlauvv.datasets.flightsource import parse_flight_source
 from mlauvv.errors import ConfigError
+from mlauvv.framework.core import safeio
 from mlauvv.framework.evaluation.evaluate import (
     DEFAULT_PRIOR_OFFSET_M,
     check_options,
@@ -121,6 +122,7 @@ def evaluate_command(
     limit: int = typer.Option(None, "--limit", help="Evaluate at most N frames."),
     stride: int = typer.Option(1, "--stride", help="Evaluate every K-th frame."),
     batch_size: int = typer.Option(None, "--batch-size", help="Frames per task."),
+    force: bool = typer.Option(False, "--force", help="Replace an existing --out."),
 ) -> None:
     """Run every pipeline on every frame of a labelled flight and print the paper's Table 1."""
     source = parse_flight_source(flight)
@@ -129,6 +131,16 @@ def evaluate_command(
         prior_offset_m=prior_offset, window_m=window, n_workers=workers, batch_size=batch_size
     )
     fl = source.open()
+    from mlauvv.datasets.folder import flight_files
+
+    safeio.check_outputs({"--out": out}, inputs=flight_files(fl), force=force)
+    with safeio.claim_outputs([out]), safeio.graceful_interrupts():
+        _evaluate(fl, source, specs, out, scheduler, workers, prior_offset, seed, window, limit,
+                  stride, batch_size)  # fmt: skip
+
+
+def _evaluate(fl, source, specs, out, scheduler, workers, prior_offset, seed, window, limit,
+              stride, batch_size) -> None:  # fmt: skip
     positions = _frame_positions(len(fl), limit, stride)
     total = len(fl) if positions is None else len(positions)
     err_console.print(
@@ -155,7 +167,18 @@ def evaluate_command(
             batch_size=batch_size,
             progress=lambda done, _total: bar.update(task, completed=done),
         )
-    print_table1(table)
+    sig = safeio.interrupt_signal()
+    if len(table):
+        print_table1(table)
+    if sig is None:
+        if out is not None:
+            path = table.save_csv(out)
+            console.print(f"wrote {len(table)} rows to {path}")
+        return
+    n = len(set(table.columns["frame"].tolist())) if len(table) else 0
+    kept = "nothing (no --out)"
     if out is not None:
-        path = table.save_csv(out)
-        console.print(f"wrote {len(table)} rows to {path}")
+        dest = safeio.partial_path(out) if out.exists() else out
+        table.save_csv(dest)
+        kept = f"table {dest} ({len(table)} full rows of {n} frames)"
+    raise safeio.Interrupted(sig, f"stopped after {n} of {total} frames; kept {kept}")

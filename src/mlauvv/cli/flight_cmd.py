@@ -99,15 +99,41 @@ def render_command(
     flight = render_flight(seed=seed, n_frames=frames, preset=preset)
     with console.status("painting the world and the reference"):
         _ = flight.reference
-    with _progress() as bar:
-        task = bar.add_task("rendering frames", total=len(flight.records))
-        manifest = write_flight_folder(
-            flight,
-            out,
-            image_format=image_format,
-            overwrite=force,
-            progress=lambda i, n: bar.update(task, completed=i),
-        )
+    from mlauvv.framework.core import safeio
+
+    with safeio.claim_outputs([out / MANIFEST_NAME]), safeio.graceful_interrupts():
+        # Rendered into a folder beside --out and moved in when complete (or interrupted after a
+        # whole frame): a failed render leaves the flight that was there.
+        stage = safeio.staging_folder(out)
+        try:
+            with _progress() as bar:
+                task = bar.add_task("rendering frames", total=len(flight.records))
+                write_flight_folder(
+                    flight,
+                    stage,
+                    image_format=image_format,
+                    progress=lambda i, n: bar.update(task, completed=i),
+                )
+        except BaseException:
+            import shutil
+
+            shutil.rmtree(stage, ignore_errors=True)
+            raise
+        sig = safeio.interrupt_signal()
+        dest = out
+        if sig is not None and (out / MANIFEST_NAME).exists():
+            dest = out.with_name(out.name + ".interrupted")
+        safeio.move_into(stage, dest, stale=["frames/[0-9][0-9][0-9][0-9][0-9][0-9].*"],
+                         last=MANIFEST_NAME)  # fmt: skip
+        manifest = dest / MANIFEST_NAME
+        if sig is not None:
+            from mlauvv.datasets.folder import load_flight
+
+            n = len(load_flight(manifest).records)
+            raise safeio.Interrupted(
+                sig, f"stopped after {n} of {len(flight.records)} frames; kept flight {manifest} "
+                f"({n} frames, readable)",
+            )  # fmt: skip
     labels = Counter(r.label for r in flight.records)
     console.print(
         f"[green]wrote[/] {manifest}: {len(flight.records)} frames, preset {preset}, seed {seed}; "

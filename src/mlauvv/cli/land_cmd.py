@@ -14,6 +14,7 @@ from rich.table import Table
 
 from mlauvv.cli import app, console
 from mlauvv.errors import ConfigError
+from mlauvv.framework.core import safeio
 
 
 def _fmt(v, spec: str = ".3f") -> str:
@@ -50,6 +51,7 @@ def land_command(
     tracker_params: str | None = typer.Option(None, help="JSON object of tracker params."),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="Summary only."),
     as_json: bool = typer.Option(False, "--json", help="One JSON document (docs/cli-json.md)."),
+    force: bool = typer.Option(False, "--force", help="Replace an existing --out."),
 ) -> None:
     """Track a landing box and measure distance and displacement to it, frame by frame."""
     from mlauvv.framework.landing.run import LandingConfig, land
@@ -100,14 +102,35 @@ def land_command(
             d["reason"] or ("re-centred" if t and t["recentred"] else ""),
         )
 
-    run = land(seq, cfg, out=out, on_row=None if quiet or as_json else add)
-    if as_json:
-        from mlauvv.cli.jsonout import emit
+    safeio.check_outputs({"--out": out}, inputs=_sequence_files(seq, sequence), force=force)
+    with safeio.claim_outputs([out]), safeio.graceful_interrupts():
+        run = land(seq, cfg, out=out, on_row=None if quiet or as_json else add)
+        if as_json:
+            from mlauvv.cli.jsonout import emit
 
-        rows = [] if quiet else run.rows
-        emit("land", {"sequence": seq.name, "rows": rows, "summary": run.summary,
-                      "run_log": None if out is None else str(out)})  # fmt: skip
-        return
+            rows = [] if quiet else run.rows
+            emit("land", {"sequence": seq.name, "rows": rows, "summary": run.summary,
+                          "run_log": None if out is None else str(run.out or out)})  # fmt: skip
+        else:
+            _report(run, table, quiet, out)
+        if run.interrupted:
+            kept = f"log {run.out} ({len(run.rows)} complete frames, readable)" if out else (
+                "nothing (no --out)"
+            )
+            raise safeio.Interrupted(
+                run.interrupted, f"stopped after {len(run.rows)} frames; kept {kept}"
+            )
+
+
+def _sequence_files(seq, text: str) -> list[Path]:
+    """Files a landing run reads: the sequence folder's files (outputs must not be one)."""
+    folder = Path(text)
+    if not folder.is_dir():
+        return [folder] if folder.is_file() else []
+    return [p for p in folder.rglob("*") if p.is_file()]
+
+
+def _report(run, table, quiet: bool, out: Path | None) -> None:
     if not quiet:
         console.print(table)
     s = run.summary
@@ -125,5 +148,5 @@ def land_command(
     for k, v in s["mean_stage_ms"].items():
         summ.add_row(f"mean {k} (ms)", f"{v:.2f}")
     console.print(summ)
-    if out is not None:
+    if out is not None and not run.interrupted:
         console.print(f"wrote {out}")

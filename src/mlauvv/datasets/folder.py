@@ -31,6 +31,7 @@ from mlauvv.datasets.manifest import FORMAT, MANIFEST_NAME, VERSION, Manifest, r
 from mlauvv.datasets.poses import PoseRow, check_monotonic, read_poses_csv, write_poses_csv
 from mlauvv.errors import ConfigError, DataError, GeoreferenceError, ImageReadError, InputError
 from mlauvv.framework.core.imageio import image_size, read_image
+from mlauvv.framework.core.safeio import interrupt_signal
 from mlauvv.framework.core.types import CameraIntrinsics, Flight, FrameRecord, ReferenceMap
 
 
@@ -432,6 +433,8 @@ def write_flight_folder(
         )
         if progress is not None:
             progress(i + 1, n)
+        if interrupt_signal() is not None:
+            break  # SIGINT/SIGTERM: the frames so far make a complete, shorter flight
     write_poses_csv(out / "poses.csv", rows)
     meta = {k: v for k, v in flight.metadata.items() if k not in ("manifest", "frames_bag")}
     doc: dict = {

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import shutil
 import signal
 import threading
 from collections.abc import Iterable, Iterator, Mapping
@@ -30,6 +31,7 @@ __all__ = [
     "AtomicOutput",
     "Interrupted",
     "OutputLockedError",
+    "Terminated",
     "atomic_path",
     "check_outputs",
     "claim_outputs",
@@ -38,7 +40,6 @@ __all__ = [
     "partial_path",
     "signal_name",
     "terminate_cleanly",
-    "Terminated",
 ]
 
 
@@ -122,7 +123,9 @@ def check_outputs(
         if hit is None and p.exists():
             hit = next((q for q in ins.values() if q.exists() and _same(p, q)), None)
         if hit is not None:
-            raise ConfigError(f"{option} {p} is one of this run's inputs ({hit}); choose another path")
+            raise ConfigError(
+                f"{option} {p} is one of this run's inputs ({hit}); choose another path"
+            )
         if k in seen:
             raise ConfigError(f"{option} {p} is also {seen[k]}; two outputs cannot share a file")
         seen[k] = f"{option}"
@@ -307,6 +310,48 @@ def atomic_path(target: str | Path) -> Iterator[Path]:
         out.discard()
         raise
     out.commit()
+
+
+def staging_folder(target: str | Path) -> Path:
+    """A fresh folder beside ``target`` to write a folder output into (see :func:`move_into`)."""
+    t = Path(target)
+    stage = t.parent / f".{t.name}.{os.getpid()}.part"
+    if stage.exists():
+        shutil.rmtree(stage)
+    stage.mkdir(parents=True)
+    return stage
+
+
+def move_into(stage: Path, dest: Path, *, stale: Iterable[str] = (), last: str = "") -> None:
+    """Move the files of ``stage`` into ``dest``, replacing those of the same name.
+
+    Files of ``dest`` matching a ``stale`` glob (an old output's frames) go as well. Replaced
+    files are first moved to a backup folder beside ``dest`` and removed only when every new
+    file is in, and ``last`` (the manifest) is moved last, so a crash midway loses nothing.
+    """
+    stage, dest = Path(stage), Path(dest)
+    if not dest.exists():
+        dest.parent.mkdir(parents=True, exist_ok=True)
+        os.replace(stage, dest)
+        _fsync_dir(dest.parent)
+        return
+    new = sorted(
+        (p.relative_to(stage) for p in stage.rglob("*") if p.is_file()),
+        key=lambda r: str(r) == last,
+    )
+    old = {r for r in new if (dest / r).exists()}
+    for pattern in stale:
+        old |= {p.relative_to(dest) for p in dest.glob(pattern) if p.is_file()}
+    backup = dest.parent / f".{dest.name}.{os.getpid()}.old"
+    for r in sorted(old):
+        (backup / r).parent.mkdir(parents=True, exist_ok=True)
+        os.replace(dest / r, backup / r)
+    for r in new:
+        (dest / r).parent.mkdir(parents=True, exist_ok=True)
+        os.replace(stage / r, dest / r)
+    _fsync_dir(dest)
+    shutil.rmtree(backup, ignore_errors=True)
+    shutil.rmtree(stage, ignore_errors=True)
 
 
 # ------------------------------------------------------------------ interrupts

@@ -162,4 +162,3 @@ def check_range(
         kind = "an integer" if integer else "a number"
         raise error(f"{where}: {name} is {value!r}; expected {kind} in [{lo:g}, {hi:g}]{u}")
     return int(value) if integer else float(value)
-

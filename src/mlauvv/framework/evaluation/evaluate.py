@@ -16,7 +16,9 @@ from __future__ import annotations
 import math
 import multiprocessing
 import os
+import signal
 import threading
+import time
 import warnings
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -27,6 +29,7 @@ import numpy as np
 
 from mlauvv.datasets.flightsource import FlightSource, source_of
 from mlauvv.errors import ConfigError, DataError
+from mlauvv.framework.core.safeio import interrupt_signal
 from mlauvv.framework.core.types import Flight, FrameRecord
 from mlauvv.framework.evaluation.localize import DEFAULT_WINDOW_M, frame_priors
 from mlauvv.framework.evaluation.performance import PerformanceTable
@@ -94,6 +97,8 @@ def _rows(job: EvalJob, frames: Flight, pipes: Sequence[Pipeline]) -> list[dict[
                     "reason": m.reason,
                 }
             )
+        if interrupt_signal() is not None:
+            break  # SIGINT/SIGTERM (serial run): every row of this frame is in; stop here
     return rows
 
 
@@ -118,6 +123,8 @@ def _init_worker() -> None:
     import cv2
 
     cv2.setNumThreads(1)  # one process per core already; OpenCV threads would oversubscribe
+    # Ctrl-C reaches the whole process group: the parent decides, workers finish their batch.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def _check_flight(flight: Flight, records: Sequence[FrameRecord]) -> None:
@@ -201,6 +208,8 @@ def evaluate_flight(
             done += len(batch)
             if progress:
                 progress(done, total)
+            if interrupt_signal() is not None:
+                break
     else:
         rows = _run_processes(job, batches, workers, progress, total)
     return PerformanceTable.from_rows(rows).sorted() if rows else PerformanceTable.empty()
@@ -238,6 +247,10 @@ def _run_processes(job, batches, workers, progress, total) -> list[dict[str, Any
             done += futures[fut]
             if progress:
                 progress(done, total)
+            if interrupt_signal() is not None:
+                # Batches not started are dropped; running ones finish (workers ignore SIGINT).
+                pool.shutdown(wait=True, cancel_futures=True)
+                break
     return rows
 
 
@@ -255,6 +268,8 @@ def _run_dask(scheduler, job, batches, progress, total) -> list[dict[str, Any]]:
             "--scheduler needs dask.distributed: pip install 'mlauvv[cluster]'"
         ) from exc
     own = not isinstance(scheduler, Client)
+    if own:
+        probe_dask(str(scheduler), DASK_CONNECT_TIMEOUT_S)
     try:
         client = Client(scheduler, timeout=DASK_CONNECT_TIMEOUT_S) if own else scheduler
     except (OSError, TimeoutError) as exc:
@@ -273,7 +288,67 @@ def _run_dask(scheduler, job, batches, progress, total) -> list[dict[str, Any]]:
             done += sizes[fut.key]
             if progress:
                 progress(done, total)
+            if interrupt_signal() is not None:
+                client.cancel(futures)
+                break
         return rows
     finally:
         if own:
             client.close()
+
+
+DASK_MAX_HANDSHAKE = 2**20
+"""A Dask handshake is a few hundred bytes; a longer length prefix is not Dask speaking."""
+
+
+def probe_dask(address: str, timeout: float) -> None:
+    """Refuse ``tcp://HOST:PORT`` unless a Dask handshake arrives within ``timeout`` seconds.
+
+    A Dask server sends its handshake as soon as it accepts (an 8-byte length, then that many
+    bytes). ``distributed`` itself would allocate whatever length a foreign server's first
+    bytes spell (exabytes) or wait forever on a listener that never writes.
+    """
+    import socket
+    import struct
+    from urllib.parse import urlsplit
+
+    if not address.startswith("tcp://"):
+        return  # other protocols (tls, inproc, ucx): Dask's own checks
+    try:
+        parts = urlsplit(address)
+        host, port = parts.hostname, parts.port
+    except ValueError:
+        return  # malformed: Client says how
+    if not host or port is None:
+        return
+    deadline = time.monotonic() + timeout
+
+    def recv_exactly(sock: socket.socket, n: int) -> bytes:
+        buf = b""
+        while len(buf) < n:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                raise TimeoutError
+            sock.settimeout(left)
+            chunk = sock.recv(n - len(buf))
+            if not chunk:
+                raise ConnectionResetError("closed by the server")
+            buf += chunk
+        return buf
+
+    try:
+        with socket.create_connection((host, port), timeout=timeout) as sock:
+            (n,) = struct.unpack("<Q", recv_exactly(sock, 8))
+            if not 0 < n <= DASK_MAX_HANDSHAKE:
+                raise ConfigError(
+                    f"--scheduler {address}: the server there does not speak Dask's protocol "
+                    f"(its first bytes announce a {n}-byte message)"
+                )
+            recv_exactly(sock, n)
+    except TimeoutError:
+        raise ConfigError(
+            f"--scheduler {address}: no Dask handshake within {timeout:g} s (is it a Dask "
+            "scheduler?)"
+        ) from None
+    except OSError as exc:
+        raise ConfigError(f"cannot reach the Dask scheduler {address!r}: {exc}") from exc

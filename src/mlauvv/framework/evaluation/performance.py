@@ -219,9 +219,11 @@ class PerformanceTable:
     # -- files --------------------------------------------------------------------------------
     def save_csv(self, path: str | Path) -> Path:
         """Write the table as CSV (see the module docstring); returns the path."""
+        from mlauvv.framework.core.safeio import atomic_path
+
         path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        with path.open("w", newline="", encoding="utf-8") as fh:
+        # Through a temporary file beside ``path``: a failure leaves what was there.
+        with atomic_path(path) as tmp, tmp.open("w", newline="", encoding="utf-8") as fh:
             w = csv.writer(fh)
             w.writerow(COLUMNS)
             for i in range(len(self)):

@@ -23,6 +23,7 @@ import numpy as np
 
 from mlauvv.errors import ConfigError, DataError
 from mlauvv.framework.core.registry import registries
+from mlauvv.framework.core.safeio import interrupt_signal
 from mlauvv.framework.core.stereo_geometry import StereoRig
 from mlauvv.framework.landing.evaluation import iou
 from mlauvv.framework.landing.sequence import finite_or_none
@@ -53,6 +54,10 @@ class LandingConfig:
 class LandingRun:
     rows: list[dict[str, Any]] = field(default_factory=list)
     summary: dict[str, Any] = field(default_factory=dict)
+    interrupted: int | None = None
+    """The signal that stopped the run after a complete frame (None: it ran to the end)."""
+    out: Path | None = None
+    """Where the log was kept (beside ``out`` when an interrupted run would replace a file)."""
 
 
 class _NoLog:
@@ -116,6 +121,8 @@ def land(
                     "summary": json.dumps(run.summary),
                 }
             )
+    run.interrupted = interrupt_signal()
+    run.out = writer.kept if writer is not None else None
     return run
 
 
@@ -180,6 +187,8 @@ def _land(sequence, config, log, estimator, tracker, reg, box_mode, has_scene, o
         )
         if on_row is not None:
             on_row(row)
+        if interrupt_signal() is not None:
+            break  # SIGINT/SIGTERM: this frame is logged; the writer keeps the file readable
     if not run.rows:
         skipped = getattr(sequence, "skipped", None) or []
         why = (

@@ -10,7 +10,6 @@ its schema (:mod:`~mlauvv.framework.runlog.checks`; the metadata also carries a 
 
 from __future__ import annotations
 
-import json
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path

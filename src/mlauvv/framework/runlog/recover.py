@@ -72,7 +72,7 @@ def _chunk_at(mm: mmap.mmap, pos: int, size: int) -> tuple[int, list[Any]] | Non
         return None
     try:
         return end, _decode(Opcode.CHUNK, mm[pos + 9 : end])
-    except Exception:  # noqa: BLE001 - any decoder fault means "not a chunk here"
+    except Exception:  # any decoder fault means "not a chunk here"
         return None
 
 
@@ -125,7 +125,7 @@ def scan(path: Path, handle: Callable[[Any], None]) -> ScanResult:
                     continue
                 try:
                     records = _decode(op, mm[pos + 9 : end])
-                except Exception as exc:  # noqa: BLE001 - a damaged record, whatever the fault
+                except Exception as exc:  # a damaged record, whatever the fault
                     what = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
                     res.damaged.append((pos, what))
                     res.error = res.error or what
