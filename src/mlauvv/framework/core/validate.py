@@ -104,8 +104,14 @@ def loads_json(
     def constant(name: str) -> Any:
         raise ValueError(f"{name} is not a JSON number")
 
+    def number(text: str) -> float:
+        v = float(text)
+        if not math.isfinite(v):
+            raise ValueError(f"{text[:20]} overflows a double")
+        return v
+
     try:
-        return json.loads(data, parse_constant=constant)
+        return json.loads(data, parse_constant=constant, parse_float=number)
     except UnicodeDecodeError as exc:
         raise error(f"{where}: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
     except json.JSONDecodeError as exc:
