@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import re
+import warnings
 from dataclasses import dataclass
 from datetime import datetime
 from pathlib import Path
@@ -132,5 +133,16 @@ def _xmp_numbers(p: Path) -> dict[str, float]:
     for key in ("RelativeAltitude", "GimbalYawDegree", "FlightYawDegree"):
         m = re.search(_XMP_NUM.format(key), head)
         if m:
-            out[key] = float(m.group(1))
+            try:
+                out[key] = float(m.group(1))
+            except ValueError:  # "." or "1.2.3": the tag is there but says nothing usable
+                warnings.warn(
+                    f"{p}: XMP drone-dji:{key}={m.group(1)!r} is not a number; ignored",
+                    ExifWarning,
+                    stacklevel=2,
+                )
     return out
+
+
+class ExifWarning(UserWarning):
+    """A metadata tag of an image is present but unreadable (it is ignored)."""

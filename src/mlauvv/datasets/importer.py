@@ -57,6 +57,7 @@ from mlauvv.datasets.track import (
 from mlauvv.errors import DataError, GeoreferenceError, InputError, MlauvvError
 from mlauvv.framework.core.georef import find_world_file
 from mlauvv.framework.core.imageio import IMAGE_SUFFIXES, image_size
+from mlauvv.framework.core.times import datetimes_to_seconds, numeric_unit
 from mlauvv.framework.core.types import Flight, ReferenceMap
 from mlauvv.framework.core.utm import latlon_to_utm, parse_utm_epsg, utm_epsg, utm_zone
 
@@ -354,12 +355,18 @@ def _times(rows, interval, notes, warn) -> tuple[np.ndarray, list[int]]:
     missing = [r for r in rows if r.time is None]
     if missing:
         raise DataError(f"{missing[0].where}: no timestamp while other frames have one")
+    where = [r.where for r in rows]
     if all(isinstance(t, datetime) for t in given):
-        t0 = min(given)
-        secs = np.array([(t - t0).total_seconds() for t in given])
-        notes["time_origin"] = t0.isoformat()
+        # All with a zone (UTC) or all without (the camera's clock); a mix is refused.
+        absolute = np.array(datetimes_to_seconds(given, where="timestamps", rows=where))
+        first = int(np.argmin(absolute))
+        secs = absolute - absolute[first]
+        notes["time_origin"] = given[first].isoformat()
     elif all(isinstance(t, float) for t in given):
-        secs = np.array(given, dtype=float)
+        scale, unit = numeric_unit(given, where=f"{where[0]}: timestamps")
+        secs = np.array(given, dtype=float) * scale
+        if unit != "s":
+            notes["time_unit"] = f"{unit} since 1970 (told by magnitude), converted to seconds"
     else:
         raise DataError(f"{rows[0].where}: timestamps mix dates and plain seconds")
     order = sorted(range(n), key=lambda i: (secs[i], i))  # capture order, not name order

@@ -4,7 +4,9 @@ Columns (header required, order free, extra columns ignored):
 
 * ``file`` (frame file name, matched against the manifest's frames) **or** ``index`` (0-based
   position in the sorted frame list);
-* ``time`` (seconds, strictly increasing in frame order), ``easting``, ``northing`` (map metres;
+* ``time`` (strictly increasing in frame order: seconds, or ms/us/ns since 1970 told apart by
+  magnitude, or ISO 8601 dates; see :mod:`mlauvv.framework.core.times`), ``easting``,
+  ``northing`` (map metres;
   both empty = position unknown), ``altitude`` (m above ground, > 0);
 * optional ``heading`` (degrees clockwise from north; empty = unknown), ``label`` (land-cover
   class; empty = none) and ``name`` (a frame identifier; default: the file's stem).
@@ -17,10 +19,11 @@ from __future__ import annotations
 import csv
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 from mlauvv.errors import DataError
+from mlauvv.framework.core.times import parse_time_column
 
 REQUIRED = ("time", "easting", "northing", "altitude")
 OPTIONAL = ("heading", "label", "name")
@@ -76,11 +79,19 @@ def read_poses_csv(path: str | Path) -> list[PoseRow]:
             path=p,
         )
     rows: list[PoseRow] = []
+    times: list[str] = []
     for line, raw in enumerate(reader, start=2):
         rows.append(_row(raw, line, p))
+        times.append(str(raw.get("time") or "").strip())
     if not rows:
         raise DataError(f"poses CSV {p} has a header but no rows", path=p)
-    return rows
+    try:
+        secs, _rule = parse_time_column(
+            times, where=f"poses CSV {p.name}, column 'time'", rows=[f"line {r.line}" for r in rows]
+        )
+    except DataError as exc:
+        raise DataError(str(exc), path=p) from None
+    return [replace(r, time=t) for r, t in zip(rows, secs, strict=True)]
 
 
 def _row(raw: dict, line: int, p: Path) -> PoseRow:
@@ -105,7 +116,7 @@ def _row(raw: dict, line: int, p: Path) -> PoseRow:
             continue
         if not cell(col):
             raise DataError(f"{where(col)}: empty value", path=p)
-    time = _number(cell("time"), where("time"), path=p)
+    time = 0.0  # the column is converted as a whole (one unit), in read_poses_csv
     e_txt, n_txt = cell("easting"), cell("northing")
     position = None
     if e_txt or n_txt:
