@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import re
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -11,7 +12,8 @@ from typing import Any
 import numpy as np
 
 from mlauvv.errors import GeoreferenceError, ImageReadError, InputError
-from mlauvv.framework.core.imageio import as_gray, read_image
+from mlauvv.framework.core.imageio import as_gray, read_image_reduced
+from mlauvv.framework.core.validate import limit
 
 
 @dataclass(frozen=True, eq=False)
@@ -189,7 +191,15 @@ def read_world_filed_reference(
             path=ip,
         )
     transform = read_world_file(wp)
-    image = read_image(ip)
+    image, factor = read_image_reduced(ip, max_pixels=limit("MLAUVV_MAX_REFERENCE_PIXELS"))
+    if factor > 1:
+        transform = scale_transform(transform, factor, factor)
+        warnings.warn(
+            f"reference {ip} is larger than MLAUVV_MAX_REFERENCE_PIXELS: read at 1/{factor} "
+            f"of its resolution ({image.shape[1]}x{image.shape[0]})",
+            ReducedReferenceWarning,
+            stacklevel=2,
+        )
     valid = _nodata_mask(image)
     if crs is None:
         crs = crs_from_prj(ip.with_suffix(".prj"))
@@ -215,15 +225,29 @@ def read_geotiff_reference(path: str | Path) -> ReferenceMap:
     p = Path(path)
     if not p.is_file():
         raise ImageReadError(f"GeoTIFF not found: {p}", path=p)
+    from mlauvv.framework.core.imageio import check_header
+
+    check_header(p, max_pixels=2**62, what="GeoTIFF")  # file size only; pixels below
+    cap = limit("MLAUVV_MAX_REFERENCE_PIXELS")
     try:
         with tifffile.TiffFile(p) as tif:
             page: Any = tif.pages[0]  # a TiffPage (typed as TiffPage | TiffFrame)
             tags = {t.name: t.value for t in page.tags.values()}
-            data = page.asarray()
             geokeys = tif.geotiff_metadata if tif.is_geotiff else None
+            data, sx, sy = _geotiff_pixels(tif, page, cap, p)
+    except (ImageReadError, GeoreferenceError):
+        raise
     except Exception as exc:  # tifffile raises many types for a broken file
         raise ImageReadError(f"cannot read GeoTIFF {p}: {exc}", path=p) from exc
     transform = _geotiff_transform(tags, geokeys, p)
+    if (sx, sy) != (1.0, 1.0):
+        transform = scale_transform(transform, sx, sy)
+        warnings.warn(
+            f"GeoTIFF {p} is larger than MLAUVV_MAX_REFERENCE_PIXELS: read at an overview of "
+            f"{data.shape[1]}x{data.shape[0]} (1/{sx:.3g})",
+            ReducedReferenceWarning,
+            stacklevel=2,
+        )
     image, valid = _geotiff_bands(data, tags, p)
     crs = None
     if geokeys:
@@ -232,6 +256,38 @@ def read_geotiff_reference(path: str | Path) -> ReferenceMap:
         if isinstance(code, int) and 1024 <= code < 32767:
             crs = f"EPSG:{code}"
     return ReferenceMap(image=image, transform=transform, crs=crs, valid=valid, source=str(p))
+
+
+class ReducedReferenceWarning(UserWarning):
+    """A reference over the pixel limit was read at a lower resolution."""
+
+
+def scale_transform(t, sx: float, sy: float):
+    """The transform of the same image resampled by ``sx``, ``sy`` full pixels per pixel.
+
+    Pixel centres: reduced pixel ``i`` sits over full pixel ``sx * i + (sx - 1) / 2``.
+    """
+    a, d, b, e, c, f = t
+    ox, oy = (sx - 1) / 2, (sy - 1) / 2
+    return (a * sx, d * sx, b * sy, e * sy, c + a * ox + b * oy, f + d * ox + e * oy)
+
+
+def _geotiff_pixels(tif, page, cap: int, p: Path):
+    """The pixels of the first page, or of its largest overview within ``cap`` pixels."""
+    w, h = int(page.imagewidth), int(page.imagelength)
+    if w * h <= cap:
+        return page.asarray(), 1.0, 1.0
+    levels = list(getattr(tif.series[0], "levels", None) or [])[1:] if tif.series else []
+    for lev in levels:
+        lh, lw = lev.shape[:2] if lev.shape[-1] in (1, 3, 4) else lev.shape[-2:]
+        if lw * lh <= cap:
+            return lev.asarray(), w / lw, h / lh
+    raise ImageReadError(
+        f"GeoTIFF {p} is {w}x{h} = {w * h / 1e6:.0f} megapixels, more than the limit of "
+        f"{cap / 1e6:.0f} (MLAUVV_MAX_REFERENCE_PIXELS), and has no overview within it; add "
+        "overviews (gdaladdo) or raise the limit",
+        path=p,
+    )
 
 
 def _geotiff_transform(tags: dict, geokeys: dict | None, p: Path):

@@ -35,23 +35,39 @@ def as_gray(image: np.ndarray, *, name: str = "image") -> np.ndarray:
     return out
 
 
-def read_image(path: str | Path, *, gray: bool = False) -> np.ndarray:
+MAX_IMAGE_BYTES = 4 * 2**30
+"""Largest image file read into memory (a sparse or mislabelled file is refused by size)."""
+
+
+def read_image(
+    path: str | Path, *, gray: bool = False, max_pixels: int | None = None
+) -> np.ndarray:
     """Read an image file as uint8 ``(H, W, 3)`` BGR, or ``(H, W)`` when ``gray``.
 
-    Raises :class:`ImageReadError` naming ``path`` if it is missing, empty, truncated or not an
+    Raises :class:`ImageReadError` naming ``path`` if it is missing, empty, truncated, larger
+    than ``max_pixels`` by its header (default ``MLAUVV_MAX_IMAGE_PIXELS``, see
+    :mod:`~mlauvv.framework.core.validate`; checked before any pixel is decoded) or not an
     image OpenCV can decode. 16-bit images are scaled to 8 bits.
     """
     p = Path(path)
     if not p.is_file():
         raise ImageReadError(f"image file not found: {p}", path=p)
+    check_header(p, max_pixels=max_pixels)
     data = np.fromfile(p, dtype=np.uint8)
     if data.size == 0:
         raise ImageReadError(f"image file is empty: {p}", path=p)
     flags = cv2.IMREAD_GRAYSCALE if gray else cv2.IMREAD_COLOR
-    img = cv2.imdecode(data, flags | cv2.IMREAD_ANYDEPTH)
+    return _decode(p, data, flags)
+
+
+def _decode(p: Path, data: np.ndarray, flags: int) -> np.ndarray:
+    try:
+        img = cv2.imdecode(data, flags | cv2.IMREAD_ANYDEPTH)
+    except cv2.error as exc:
+        raise ImageReadError(f"image file cannot be decoded: {p}: {exc.err}", path=p) from None
     if img is None:
         raise ImageReadError(f"image file is corrupt or not a supported image: {p}", path=p)
-    if _looks_truncated(p, data):
+    if _looks_truncated(data):
         raise ImageReadError(f"image file is truncated: {p}", path=p)
     if img.dtype == np.uint16:
         img = np.right_shift(img, 8).astype(np.uint8)
@@ -60,38 +76,128 @@ def read_image(path: str | Path, *, gray: bool = False) -> np.ndarray:
     return img
 
 
-def _looks_truncated(path: Path, data: np.ndarray) -> bool:
+def check_header(
+    p: Path, *, max_pixels: int | None = None, what: str = "image"
+) -> tuple[int, int] | None:
+    """``(width, height)`` from the header (None: a format without a quick header), refused
+    when the file or the image is larger than the limits."""
+    from mlauvv.framework.core.validate import limit
+
+    size = p.stat().st_size
+    if size > MAX_IMAGE_BYTES:
+        raise ImageReadError(
+            f"{what} file {p} is {size / 2**30:.1f} GiB, more than the {MAX_IMAGE_BYTES / 2**30:g} "
+            "GiB an image is read into memory", path=p,
+        )  # fmt: skip
+    wh = header_size(p)
+    cap = limit("MLAUVV_MAX_IMAGE_PIXELS") if max_pixels is None else max_pixels
+    if wh is not None:
+        w, h = wh
+        if w < 1 or h < 1:
+            raise ImageReadError(f"{what} file {p}: header says {w}x{h} pixels", path=p)
+        if w * h > cap:
+            raise ImageReadError(
+                f"{what} file {p} is {w}x{h} = {w * h / 1e6:.0f} megapixels by its header, more "
+                f"than the limit of {cap / 1e6:.0f} (raise MLAUVV_MAX_IMAGE_PIXELS if it is real)",
+                path=p,
+            )
+    return wh
+
+
+def header_size(p: Path) -> tuple[int, int] | None:
+    """``(width, height)`` of a PNG, JPEG, BMP or TIFF from its header; None if not one of them."""
+    try:
+        with p.open("rb") as fh:
+            head = fh.read(32)
+            if head[:8] == b"\x89PNG\r\n\x1a\n" and len(head) >= 24:
+                w, h = struct.unpack(">II", head[16:24])
+                return int(w), int(h)
+            if head[:2] == b"\xff\xd8":
+                return _jpeg_size(fh)
+            if head[:2] == b"BM" and len(head) >= 26:
+                w, h = struct.unpack("<ii", head[18:26])
+                return abs(int(w)), abs(int(h))
+    except OSError as exc:
+        raise ImageReadError(f"cannot read image file {p}: {exc}", path=p) from exc
+    if head[:4] in (b"II*\x00", b"MM\x00*", b"II+\x00", b"MM\x00+"):
+        import tifffile
+
+        try:
+            with tifffile.TiffFile(p) as tif:
+                page = tif.pages[0]
+                return int(page.imagewidth), int(page.imagelength)
+        except Exception:  # a broken TIFF: the decoder says how, later
+            return None
+    return None
+
+
+def read_image_reduced(
+    path: str | Path, *, gray: bool = False, max_pixels: int
+) -> tuple[np.ndarray, int]:
+    """``(image, factor)``: the image, decoded at 1/``factor`` of its size when it has more
+    than ``max_pixels`` (JPEG only: its decoder scales by 2, 4 or 8 without the full image in
+    memory). Other formats that large are refused naming a way out."""
+    p = Path(path)
+    if not p.is_file():
+        raise ImageReadError(f"image file not found: {p}", path=p)
+    wh = check_header(p, max_pixels=2**62)
+    if wh is None or wh[0] * wh[1] <= max_pixels:
+        return read_image(p, gray=gray, max_pixels=max_pixels), 1
+    w, h = wh
+    factor = next((f for f in (2, 4, 8) if (w // f) * (h // f) <= max_pixels), None)
+    with p.open("rb") as fh:
+        is_jpeg = fh.read(2) == b"\xff\xd8"
+    if not is_jpeg or factor is None:
+        raise ImageReadError(
+            f"image file {p} is {w}x{h} = {w * h / 1e6:.0f} megapixels, more than the limit of "
+            f"{max_pixels / 1e6:.0f} (MLAUVV_MAX_REFERENCE_PIXELS); JPEGs are read downsampled "
+            "up to 8x, GeoTIFFs at an overview level: convert it to one of those, or raise the "
+            "limit",
+            path=p,
+        )
+    flags = {
+        2: (cv2.IMREAD_REDUCED_GRAYSCALE_2, cv2.IMREAD_REDUCED_COLOR_2),
+        4: (cv2.IMREAD_REDUCED_GRAYSCALE_4, cv2.IMREAD_REDUCED_COLOR_4),
+        8: (cv2.IMREAD_REDUCED_GRAYSCALE_8, cv2.IMREAD_REDUCED_COLOR_8),
+    }[factor][0 if gray else 1]
+    img = _decode(p, np.fromfile(p, dtype=np.uint8), flags)
+    return img, factor
+
+
+def _looks_truncated(data: np.ndarray) -> bool:
     # OpenCV decodes a truncated JPEG with a grey bottom and only a warning; the end-of-image
-    # marker tells. PNG ends with an IEND chunk.
-    suffix = path.suffix.lower()
-    tail = data[-16:].tobytes()
-    if suffix in (".jpg", ".jpeg"):
-        return b"\xff\xd9" not in tail
-    if suffix == ".png":
-        return b"IEND" not in tail
+    # marker after the last scan tells (bytes after it are allowed). A PNG ends with IEND:
+    # its chunks are walked, so trailing bytes after IEND are allowed too. Told by content,
+    # not by suffix (a PNG named .jpg is still a PNG).
+    raw = data.tobytes() if data.size < 2**31 else None
+    if raw is None:
+        return False
+    if raw[:2] == b"\xff\xd8":
+        sos = raw.rfind(b"\xff\xda")
+        return raw.find(b"\xff\xd9", max(sos, 2)) < 0
+    if raw[:8] == b"\x89PNG\r\n\x1a\n":
+        pos = 8
+        while pos + 8 <= len(raw):
+            (length,) = struct.unpack(">I", raw[pos : pos + 4])
+            if raw[pos + 4 : pos + 8] == b"IEND":
+                return False
+            pos += 12 + length
+        return True
     return False
 
 
 def image_size(path: str | Path) -> tuple[int, int]:
-    """``(width, height)`` of a JPEG or PNG from its header alone (fast), else by decoding.
+    """``(width, height)`` from the header alone (fast), else by decoding.
 
-    Raises :class:`ImageReadError` for a missing or unreadable file.
+    Raises :class:`ImageReadError` for a missing or unreadable file, or one larger than the
+    image limits (see :func:`check_header`).
     """
     p = Path(path)
     if not p.is_file():
         raise ImageReadError(f"image file not found: {p}", path=p)
-    try:
-        with p.open("rb") as fh:
-            head = fh.read(32)
-            if head[:8] == b"\x89PNG\r\n\x1a\n":
-                w, h = struct.unpack(">II", head[16:24])
-                return int(w), int(h)
-            if head[:2] == b"\xff\xd8":
-                size = _jpeg_size(fh)
-                if size is not None:
-                    return size
-    except OSError as exc:
-        raise ImageReadError(f"cannot read image file {p}: {exc}", path=p) from exc
+    wh = check_header(p)
+    if wh is not None:
+        return wh
     img = read_image(p, gray=True)
     return img.shape[1], img.shape[0]
 
