@@ -142,7 +142,7 @@ def test_sweep_q_prints_best_q_and_plots(capsys, run_file, tmp_path):
 def test_sweep_q_refuses_bad_input(capsys, run_file, tmp_path):
     path, steps = run_file
     code, _, err = cli(capsys, "sweep-q", path, "--n", 0)
-    assert code == 2 and "--n must be >= 1" in err
+    assert code == 2 and "--n must be in [1, 10000]" in err
     blind = tmp_path / "blind.mcap"
     with RunWriter(blind, metadata=read_run(path).metadata) as w:
         for i, s in enumerate(steps):

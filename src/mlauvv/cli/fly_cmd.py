@@ -17,6 +17,7 @@ from mlauvv.errors import ConfigError
 from mlauvv.framework.core import safeio
 from mlauvv.framework.core.registry import registries
 from mlauvv.framework.core.types import Flight
+from mlauvv.framework.core.validate import check_particles
 from mlauvv.framework.navigation.fly import (
     FlyConfig,
     FlyResult,
@@ -260,6 +261,7 @@ def fly(
     """Navigate a flight frame by frame and print the papers' Table 3 for it."""
     if not (math.isfinite(gate_chi2) and gate_chi2 >= 0):
         raise ConfigError(f"--gate-chi2 must be >= 0 (0: no gate), got {gate_chi2}")
+    check_particles(particles, "--particles", error=ConfigError)
     if plot is not None:
         check_plot_path(plot)
     source = parse_flight_source(flight)

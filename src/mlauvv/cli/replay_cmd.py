@@ -19,6 +19,7 @@ from mlauvv.cli import app, console
 from mlauvv.errors import ConfigError, DataError
 from mlauvv.framework.core.metrics import ErrorStats
 from mlauvv.framework.core.qgaussian import check_q
+from mlauvv.framework.core.validate import SWEEP_MAX, check_particles
 from mlauvv.framework.navigation.fly import TableRow, check_plot_path, navigation_table
 from mlauvv.framework.navigation.replay import flight_log, refuse_run
 from mlauvv.framework.runlog.writer import RunData, read_run
@@ -116,6 +117,8 @@ def replay(
     as_json: bool = typer.Option(False, "--json", help="One JSON document (docs/cli-json.md)."),
 ) -> None:
     """Recompute the run's error table from the log, or re-fuse its logged measurements."""
+    if particles is not None:
+        check_particles(particles, "--particles", error=ConfigError)
     run = _read(run_path)
     logged = _describe(run.fuser_name, run.fuser_params, run.seed)
     extra = {f"fused, logged: {logged}": run.estimate}
@@ -175,8 +178,8 @@ def sweep(
 
 def sweep_values(n: int) -> np.ndarray:
     """``n`` values of q evenly spread over (0, 3) (the midpoints of ``n`` equal cells)."""
-    if n < 1:
-        raise ConfigError(f"sweep-q: --n must be >= 1, got {n}")
+    if not 1 <= n <= SWEEP_MAX:
+        raise ConfigError(f"sweep-q: --n must be in [1, {SWEEP_MAX}], got {n}")
     return 3.0 * (np.arange(n) + 0.5) / n
 
 
@@ -192,6 +195,8 @@ def sweep_q(
     as_json: bool = typer.Option(False, "--json", help="One JSON document (docs/cli-json.md)."),
 ) -> None:
     """Sweep NExt-PF's q over (0, 3) on the logged measurements; print q* and plot the curve."""
+    if particles is not None:
+        check_particles(particles, "--particles", error=ConfigError)
     if plot is not None:
         check_plot_path(plot)
     qs = sweep_values(n)

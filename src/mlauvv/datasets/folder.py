@@ -91,8 +91,31 @@ def load_flight(path: str | Path) -> Flight:
         metadata=_metadata(m),
     )
     if reference is not None:
+        check_footprints(flight, reference, where=f"flight {m.path}")
         _warn_outside(flight, reference)
     return flight
+
+
+def check_footprints(flight: Flight, reference: ReferenceMap, *, where: str) -> None:
+    """Refuse frames that, warped to the reference's resolution, would be absurdly large.
+
+    A frame's side at the reference's ground sampling distance is what matching allocates; an
+    altitude or focal length off by orders of magnitude makes it gigabytes.
+    """
+    from mlauvv.framework.core.validate import MAX_FRAME_SIDE_AT_REFERENCE_PX as cap
+
+    a, d, b, e = reference.transform[:4]
+    ref_gsd = float(np.sqrt(abs(a * e - b * d)))
+    if not (np.isfinite(ref_gsd) and ref_gsd > 0):
+        return
+    for r in flight.records:
+        side = max(r.camera.width, r.camera.height) * r.camera.gsd(r.altitude) / ref_gsd
+        if not side <= cap:
+            raise DataError(
+                f"{where}: frame {r.name or r.index} at {r.altitude:g} m with fx {r.camera.fx:g} "
+                f"px covers {side:.0f} reference pixels a side ({ref_gsd:g} m each), more than "
+                f"{cap}; check its altitude, the camera and the reference's resolution"
+            )
 
 
 def flight_files(flight: Flight) -> list[Path]:

@@ -8,12 +8,14 @@ The format is documented in README.md ("Flight folders") and in :mod:`mlauvv.dat
 from __future__ import annotations
 
 import math
+import re
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from mlauvv.errors import DataError
+from mlauvv.framework.core.validate import PLAUSIBLE, json_depth, limit
 
 MANIFEST_NAME = "flight.toml"
 FORMAT = "mlauvv-flight"
@@ -137,10 +139,7 @@ def read_manifest(path: str | Path) -> Manifest:
     hint = bag_hint(p)
     if hint is not None:
         raise DataError(hint, path=p)
-    try:
-        doc = tomllib.loads(p.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
-        raise DataError(f"manifest {p} is not valid TOML: {exc}", path=p) from exc
+    doc = _load_toml(p)
 
     def fail(msg: str) -> DataError:
         return DataError(f"manifest {p}: {msg}", path=p)
@@ -206,6 +205,32 @@ def read_manifest(path: str | Path) -> Manifest:
     )
 
 
+MAX_MANIFEST_BYTES = 16 * 2**20  # a manifest lists at most a few hundred thousand frames
+
+
+def _load_toml(p: Path) -> dict:
+    """The TOML document ``p``, with size and nesting limits checked before parsing."""
+    try:
+        size = p.stat().st_size
+        if size > MAX_MANIFEST_BYTES:
+            raise DataError(f"manifest {p} is {size} bytes, more than {MAX_MANIFEST_BYTES}", path=p)
+        text = p.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise DataError(f"manifest {p} is not readable UTF-8 text: {exc}", path=p) from exc
+    depth, cap = json_depth(_TOML_LITERAL.sub("''", text)), limit("MLAUVV_MAX_DEPTH")
+    if depth > cap:
+        raise DataError(f"manifest {p}: nested {depth} deep, more than the limit of {cap}", path=p)
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise DataError(f"manifest {p} is not valid TOML: {exc}", path=p) from exc
+    except RecursionError:
+        raise DataError(f"manifest {p}: nested too deep to read", path=p) from None
+
+
+_TOML_LITERAL = re.compile(r"'[^'\n]*'")
+
+
 def _pair(table: dict, a: str, b: str, where: str, fail) -> tuple[int, int] | None:
     if (a in table) != (b in table):
         raise fail(f"{where} needs both {a} and {b}, or neither")
@@ -213,6 +238,9 @@ def _pair(table: dict, a: str, b: str, where: str, fail) -> tuple[int, int] | No
         return None
     if table[a] < 1 or table[b] < 1:
         raise fail(f"{where} {a} and {b} must be positive")
+    top = PLAUSIBLE["image_side_px"][1]
+    if table[a] > top or table[b] > top:
+        raise fail(f"{where} {a} x {b} = {table[a]} x {table[b]}: more than {top:g} pixels a side")
     return int(table[a]), int(table[b])
 
 
@@ -224,6 +252,12 @@ def _camera(cam: dict, fail) -> CameraSpec:
     for k in (*has_px, *has_mm):
         if not math.isfinite(cam[k]) or (k not in ("cx", "cy") and cam[k] <= 0):
             raise fail(f"[camera] {k} must be a positive finite number, got {cam[k]!r}")
+        kind = {"fx": "focal_px", "fy": "focal_px", "focal_mm": "focal_mm"}.get(k, "sensor_mm")
+        lo, hi = PLAUSIBLE["image_side_px"] if k in ("cx", "cy") else PLAUSIBLE[kind]
+        if k in ("cx", "cy"):
+            lo, hi = -hi, hi
+        if not lo <= cam[k] <= hi:
+            raise fail(f"[camera] {k} = {cam[k]!r} is not plausible (expected {lo:g} to {hi:g})")
     model = cam.get("model")
     if has_px:
         missing = [k for k in _PIXEL_KEYS if k not in cam]

@@ -24,6 +24,7 @@ from pathlib import Path
 
 from mlauvv.errors import DataError
 from mlauvv.framework.core.times import parse_time_column
+from mlauvv.framework.core.validate import PLAUSIBLE
 
 REQUIRED = ("time", "easting", "northing", "altitude")
 OPTIONAL = ("heading", "label", "name")
@@ -130,6 +131,13 @@ def _row(raw: dict, line: int, p: Path) -> PoseRow:
     altitude = _number(cell("altitude"), where("altitude"), path=p)
     if altitude <= 0:
         raise DataError(f"{where('altitude')}: altitude above ground must be > 0", path=p)
+    top = PLAUSIBLE["altitude_m"][1]
+    if altitude > top:
+        raise DataError(
+            f"{where('altitude')}: {altitude:g} m above ground is not plausible (at most "
+            f"{top:g} m; is it in mm or feet?)",
+            path=p,
+        )
     heading = _number(cell("heading"), where("heading"), path=p) if cell("heading") else None
     return PoseRow(
         line=line,

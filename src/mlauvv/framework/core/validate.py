@@ -15,6 +15,9 @@ reference pixels (in memory)   400 megapixels (larger      ``MLAUVV_MAX_REFERENC
                                ones are read downsampled)
 particles                      10,000,000 and 1/8 of RAM   ``MLAUVV_MAX_PARTICLES``
 =============================  ==========================  ==========================
+
+Plausible ranges (:data:`PLAUSIBLE`) of intrinsics, altitude and footprint are fixed: values
+outside are unit or typing mistakes (a focal length in micrometres, an altitude in mm).
 """
 
 from __future__ import annotations
@@ -36,6 +39,19 @@ DEFAULTS: dict[str, int] = {
     "MLAUVV_MAX_REFERENCE_PIXELS": 400_000_000,
     "MLAUVV_MAX_PARTICLES": 10_000_000,
 }
+PLAUSIBLE: dict[str, tuple[float, float]] = {
+    "focal_px": (1e-3, 1e5),  # a 100,000 px focal length is a 600 mm lens on a 6 um pixel
+    "focal_mm": (0.1, 5000.0),
+    "sensor_mm": (0.1, 200.0),
+    "image_side_px": (1, 100_000),
+    "altitude_m": (0.0, 20_000.0),  # above ground; no UAV flies higher
+}
+"""Ranges outside which a value is a unit or typing mistake, not a camera or flight."""
+MAX_FRAME_SIDE_AT_REFERENCE_PX = 20_000
+"""A frame warped to the reference's ground sampling distance may be at most this many pixels
+on a side (altitude / focal length / reference resolution out of proportion otherwise)."""
+SWEEP_MAX = 10_000
+"""Most values of q one ``sweep-q`` evaluates."""
 BYTES_PER_PARTICLE = 256
 """Working memory of one particle in the NExt-PF (state, weights, resampling copies)."""
 
@@ -168,3 +184,9 @@ def check_range(
         kind = "an integer" if integer else "a number"
         raise error(f"{where}: {name} is {value!r}; expected {kind} in [{lo:g}, {hi:g}]{u}")
     return int(value) if integer else float(value)
+
+
+def check_particles(n: object, option: str, *, error: type[MlauvvError]) -> int:
+    """``n`` as a particle count in [1, :func:`max_particles`] (what memory can hold)."""
+    return int(check_range(n, option, 1, max_particles(), where="particles", error=error,
+                           integer=True))  # fmt: skip
