@@ -100,10 +100,12 @@ def load_network(path: str | Path) -> EdgeMLP:
         text = path.read_text(encoding="utf-8")
     except OSError as exc:
         raise ModelFileError(f"{path}: cannot read edge MLP weights: {exc}", path=path) from exc
+    from mlauvv.framework.core.validate import loads_json
+
     try:
-        doc = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise ModelFileError(f"{path}: not valid JSON (truncated?): {exc}", path=path) from exc
+        doc = loads_json(text, where=f"{path}", error=ModelFileError, max_bytes=64 * 2**20)
+    except ModelFileError as exc:
+        raise ModelFileError(f"{exc} (edge MLP weights; truncated?)", path=path) from None
     return network_from_dict(doc, source=str(path))
 
 

@@ -29,6 +29,8 @@ import numpy as np
 
 from mlauvv.errors import MlauvvError, ModelFileError, PluginError
 from mlauvv.framework.core.registry import Registries, registries
+from mlauvv.framework.core.safeio import atomic_path
+from mlauvv.framework.core.validate import json_depth, limit
 from mlauvv.framework.evaluation.pipeline import PipelineSpec
 
 FORMAT = "mlauvv-selector"
@@ -112,14 +114,9 @@ def save_model(model: SelectorModel, path: str | Path) -> Path:
         raise ModelFileError(f"model file {path} is a folder; give a file name", path=path)
     doc = model_document(model)
     text = json.dumps(doc, indent=1, allow_nan=False)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    try:
+    # A temporary file beside ``path``, fsynced and renamed; removed if anything fails.
+    with atomic_path(path) as tmp:
         tmp.write_text(text, encoding="utf-8")
-        tmp.replace(path)
-    except OSError:
-        tmp.unlink(missing_ok=True)  # no stray temp file beside a target that is a folder, say
-        raise
     return path
 
 
@@ -144,6 +141,13 @@ def load_model(
     if size > MAX_BYTES:
         raise ModelFileError(f"{where}: {size} bytes is too large for a selector model", path=path)
     raw = path.read_bytes()
+    depth = json_depth(raw)
+    if depth > limit("MLAUVV_MAX_DEPTH"):  # before parsing: json would recurse that deep
+        raise ModelFileError(
+            f"{where}: JSON nested {depth} deep, more than the limit of "
+            f"{limit('MLAUVV_MAX_DEPTH')}",
+            path=path,
+        )
     try:
         doc = json.loads(raw.decode("utf-8"), parse_constant=_reject_constant)
     except (UnicodeDecodeError, ValueError) as exc:
