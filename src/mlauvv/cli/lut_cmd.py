@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -131,10 +132,29 @@ def lut_export(
     weights: Path = typer.Option(None, help="Weights JSON (default: the shipped network)."),
     lut: Path = typer.Option(None, help="A .mem LUT file instead of weights."),
     max_width: int = typer.Option(1024, help="Widest image the line buffers hold."),
+    force: bool = typer.Option(False, "--force", help="Replace design files already there."),
 ) -> None:
     """Compile the edge MLP to its 512-entry LUT and write the Verilog design + testbench."""
     table, source = _table(weights, lut)
-    paths = write_verilog(table, verilog, max_width=max_width)
+    # Written beside --verilog first: existing files are replaced only with --force, and a
+    # failure leaves them as they were.
+    stage = safeio.staging_folder(verilog)
+    try:
+        written = write_verilog(table, stage, max_width=max_width)
+        clash = [p.name for p in written if (verilog / p.name).exists()]
+        if clash and not force:
+            raise ConfigError(
+                f"--verilog {verilog} already holds {', '.join(clash)}; pass --force to replace"
+            )
+        inputs = {os.path.realpath(p) for p in (weights, lut) if p is not None}
+        hit = [n for n in (p.name for p in written) if os.path.realpath(verilog / n) in inputs]
+        if hit:
+            raise ConfigError(f"--verilog {verilog}: {hit[0]} is this command's input")
+        with safeio.claim_outputs([verilog / p.name for p in written]):
+            safeio.move_into(stage, verilog)
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)
+    paths = [verilog / p.name for p in written]
     console.print(f"LUT of {source}: {int(table.sum())} of 512 codes are edges")
     for p in paths:
         console.print(f"  wrote {p}")

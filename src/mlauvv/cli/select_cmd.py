@@ -17,6 +17,19 @@ from rich.table import Table
 
 from mlauvv.cli import app, console
 from mlauvv.errors import ConfigError, DataError
+from mlauvv.framework.core import safeio
+
+FORCE_OPT = typer.Option(False, "--force", help="Replace an existing output.")
+
+
+def _flight_inputs(flight: str | None) -> list[Path]:
+    """Files a flight argument reads (so no output is written over them)."""
+    if flight is None or flight.startswith("synthetic"):
+        return []
+    from mlauvv.datasets.flightsource import parse_flight_source
+    from mlauvv.datasets.folder import flight_files
+
+    return flight_files(parse_flight_source(flight).open())
 
 TABLE_OPT = typer.Option(..., "--table", help="Performance table CSV (from 'mlauvv evaluate').")
 FEAT_TABLE_OPT = typer.Option(
@@ -122,12 +135,15 @@ def features_command(
     flight: str = typer.Argument(..., help="Flight folder or synthetic:SEED[:PRESET[:N]]."),
     out: Path = typer.Option(..., "--out", help="Feature table CSV to write."),
     spec: str = SPEC_OPT,
+    force: bool = FORCE_OPT,
 ) -> None:
     """Compute the feature table (one row per frame) of a flight."""
     from mlauvv.selectors.featuretable import ID_COLUMNS, write_feature_table
 
+    safeio.check_outputs({"--out": out}, inputs=_flight_inputs(flight), force=force)
     df = _features_df(flight, spec)
-    write_feature_table(df, out)
+    with safeio.claim_outputs([out]):
+        write_feature_table(df, out)
     n_features = sum(c not in ID_COLUMNS for c in df.columns)  # frame, frame_name, label are not
     console.print(f"{len(df)} frames x {n_features} features ({spec}) -> {out}")
 
@@ -155,8 +171,12 @@ def train_command(
     param: list[str] = typer.Option(
         None, "--param", help="Selector parameter NAME=VALUE (repeatable)."
     ),
+    force: bool = FORCE_OPT,
 ) -> None:
     """Train a selector on part of a table, validate it on the held-out frames, save it."""
+    safeio.check_outputs(
+        {"--out": out}, inputs=[table, features_table, *_flight_inputs(flight)], force=force
+    )
     from mlauvv.selectors import evaluation as ev
     from mlauvv.selectors.persistence import SelectorModel, save_model
     from mlauvv.selectors.targets import make_targets, split_frames
@@ -214,7 +234,8 @@ def train_command(
         feature_names=list(data.feature_names), target=target, class_map=cmap,
         criteria=data.criteria.to_dict(),
     )  # fmt: skip
-    save_model(model, out)
+    with safeio.claim_outputs([out]):
+        save_model(model, out)
     console.print(f"model -> {out}")
 
 
@@ -357,15 +378,30 @@ def export_aslib_command(
     folds: int = typer.Option(10, "--folds"),
     seed: int = typer.Option(0, "--seed", min=0),
     drop_incomplete: bool = DROP_OPT,
+    force: bool = FORCE_OPT,
 ) -> None:
     """Write the table and its features as an ASlib scenario (solution_quality)."""
     from mlauvv.selectors.aslib import export_aslib
+
+    marker = out_dir / "description.txt"
+    if marker.exists() and not force:
+        raise ConfigError(f"{out_dir} already holds an ASlib scenario; pass --force to replace it")
 
     data = load_data(
         table, features_table=features_table, flight=flight, spec=spec, criteria=None,
         invalid_error=None, drop_incomplete=drop_incomplete,
     )  # fmt: skip
-    export_aslib(data, out_dir, scenario_id=scenario_id, folds=folds, seed=seed)
+    with safeio.claim_outputs([marker]):
+        # Written beside out_dir and moved in when complete: a failure leaves what was there.
+        stage = safeio.staging_folder(out_dir)
+        try:
+            export_aslib(data, stage, scenario_id=scenario_id, folds=folds, seed=seed)
+        except BaseException:
+            import shutil
+
+            shutil.rmtree(stage, ignore_errors=True)
+            raise
+        safeio.move_into(stage, out_dir, last="description.txt")
     console.print(
         f"ASlib scenario {scenario_id!r}: {len(data)} instances x {len(data.pipelines)} algorithms -> {out_dir}"
     )

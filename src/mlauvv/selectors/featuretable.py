@@ -74,9 +74,11 @@ def compute_feature_table(
 
 
 def write_feature_table(df: pd.DataFrame, path: str | Path) -> Path:
+    from mlauvv.framework.core.safeio import atomic_path
+
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    df.to_csv(path, index=False, float_format="%.17g")
+    with atomic_path(path) as tmp:  # a failed write leaves what was at ``path``
+        df.to_csv(tmp, index=False, float_format="%.17g")
     return path
 
 
