@@ -39,3 +39,14 @@ def rng():
     import numpy as np
 
     return np.random.default_rng(12345)
+
+
+def pytest_addoption(parser):
+    # The fuzz suite (tests/fuzz) runs a short budget by default (CI); a longer campaign:
+    # ``pytest tests/fuzz --fuzz-examples 2000`` or MLAUVV_FUZZ_EXAMPLES=2000.
+    parser.addoption(
+        "--fuzz-examples",
+        type=int,
+        default=int(os.environ.get("MLAUVV_FUZZ_EXAMPLES", "0") or 0),
+        help="hypothesis examples per fuzz test (default: the short CI budget)",
+    )

@@ -298,13 +298,26 @@ def _geotiff_transform(tags: dict, geokeys: dict | None, p: Path):
         rt = geokeys.get("GTRasterTypeGeoKey")
         is_point = getattr(rt, "value", rt) == 2
     half = 0.0 if is_point else 0.5
+    def numbers(name: str, n: int) -> np.ndarray:
+        try:
+            v = np.asarray(tags[name], dtype=float).reshape(-1)
+        except (TypeError, ValueError):
+            v = np.zeros(0)
+        if v.size < n or not np.isfinite(v[:n]).all():
+            raise GeoreferenceError(
+                f"GeoTIFF {p}: {name} must hold {n} finite numbers, has {v.size}: "
+                f"{v[:8].tolist()}",
+                path=p,
+            )
+        return v
+
     if "ModelTransformationTag" in tags:
-        m = np.asarray(tags["ModelTransformationTag"], dtype=float).reshape(4, 4)
+        m = numbers("ModelTransformationTag", 16)[:16].reshape(4, 4)
         a, b, c = m[0, 0], m[0, 1], m[0, 3]
         d, e, f = m[1, 0], m[1, 1], m[1, 3]
     elif "ModelPixelScaleTag" in tags and "ModelTiepointTag" in tags:
-        sx, sy = tags["ModelPixelScaleTag"][:2]
-        tp = tags["ModelTiepointTag"]
+        sx, sy = numbers("ModelPixelScaleTag", 2)[:2]
+        tp = numbers("ModelTiepointTag", 6)
         i, j, x, y = tp[0], tp[1], tp[3], tp[4]
         a, b, d, e = float(sx), 0.0, 0.0, -float(sy)
         c, f = x - i * a, y - j * e
