@@ -29,8 +29,11 @@ def fuzz_settings(request) -> settings:
         max_examples=n,
         deadline=None,
         derandomize=n == SHORT,  # the CI budget is reproducible; a campaign explores
-        suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow,
-                               HealthCheck.data_too_large],  # fmt: skip
+        suppress_health_check=[
+            HealthCheck.function_scoped_fixture,
+            HealthCheck.too_slow,
+            HealthCheck.data_too_large,
+        ],  # fmt: skip
         database=None,
     )
 

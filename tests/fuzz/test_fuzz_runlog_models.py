@@ -62,8 +62,22 @@ def test_mutated_run_log_messages(run_file, tmp_path, fuzz_settings):
 
 def test_mutated_run_log_metadata(run_file, tmp_path, fuzz_settings):
     p = tmp_path / "bad.mcap"
-    keys = st.sampled_from(["seed", "fuser", "vo", "navigator", "init_sigma_m", "chooser",
-                            "flight", "local_origin", "versions", "version", "format", "x"])
+    keys = st.sampled_from(
+        [
+            "seed",
+            "fuser",
+            "vo",
+            "navigator",
+            "init_sigma_m",
+            "chooser",
+            "flight",
+            "local_origin",
+            "versions",
+            "version",
+            "format",
+            "x",
+        ]
+    )
 
     @fuzz_settings
     @given(st.data(), st.booleans())

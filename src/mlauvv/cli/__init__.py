@@ -146,7 +146,20 @@ def _run(argv: list[str] | None) -> int:
         # Usage errors of the (possibly vendored) click: they know how to show themselves.
         show, code = getattr(exc, "show", None), getattr(exc, "exit_code", None)
         if callable(show) and isinstance(code, int):
-            show()
+            fmt = getattr(exc, "format_message", None)
+            if not callable(fmt):
+                show()
+                return code
+            # One line, like every other refusal: what was wrong and where to read more.
+            ctx = getattr(exc, "ctx", None)
+            path = getattr(ctx, "command_path", "") if ctx is not None else ""
+            hint = f" (see '{path} --help')" if path else ""
+            msg = " ".join(str(fmt()).split())
+            if not msg:  # no arguments: the help was printed, nothing was wrong
+                return code
+            err_console.print(
+                f"[bold red]error:[/] {escape(msg)}{escape(hint)}", highlight=False, soft_wrap=True
+            )
             return code
         raise
     return 0
