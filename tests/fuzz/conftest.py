@@ -33,7 +33,7 @@ def fuzz_settings(request) -> settings:
             HealthCheck.function_scoped_fixture,
             HealthCheck.too_slow,
             HealthCheck.data_too_large,
-        ],  # fmt: skip
+        ],
         database=None,
     )
 
