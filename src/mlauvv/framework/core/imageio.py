@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import struct
+from typing import cast
 from pathlib import Path
 
 import cv2
@@ -124,7 +125,7 @@ def header_size(p: Path) -> tuple[int, int] | None:
 
         try:
             with tifffile.TiffFile(p) as tif:
-                page = tif.pages[0]
+                page = cast("tifffile.TiffPage", tif.pages[0])  # the first is never a frame
                 return int(page.imagewidth), int(page.imagelength)
         except Exception:  # a broken TIFF: the decoder says how, later
             return None

@@ -9,6 +9,8 @@ topic and ``seq`` (or the metadata key) and what was wrong.
 
 from __future__ import annotations
 
+import hashlib
+import json
 from pathlib import Path
 from typing import Any
 
@@ -56,6 +58,16 @@ METADATA_SCHEMA: dict[str, Any] = {
 }
 START_SCHEMA: dict[str, Any] = {"anyOf": [_VEC2, {"type": "null"}]}
 _BY_TOPIC = {t.topic: t for t in T.JSON_TOPICS}
+METADATA_HASH_KEY = "sha256"
+
+
+def metadata_hash(data: dict[str, str]) -> str:
+    """SHA-256 over the run metadata record (sorted key/value pairs, without the hash itself).
+
+    MCAP has no checksum over metadata records; with this a flipped byte is refused, not read.
+    """
+    body = json.dumps({k: v for k, v in data.items() if k != METADATA_HASH_KEY}, sort_keys=True)
+    return hashlib.sha256(body.encode()).hexdigest()
 
 
 def metadata_value(p: Path, key: str, raw: str) -> Any:

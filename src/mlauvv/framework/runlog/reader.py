@@ -29,7 +29,7 @@ MCAP_MAGIC = b"\x89MCAP0\r\n"
 START_METADATA = "mlauvv.start"
 CHANNELS_METADATA = "mlauvv.channels"
 """Topic -> channel id, outside any chunk (channel records live in the first chunk)."""
-METADATA_HASH_KEY = "sha256"
+METADATA_HASH_KEY = checks.METADATA_HASH_KEY
 
 
 class RecordingWarning(UserWarning):
@@ -129,10 +129,8 @@ def _scan(path: Path, handle) -> tuple[bool, str]:
 
 
 def _check_hash(p: Path, meta: dict[str, str]) -> None:
-    from mlauvv.framework.runlog.writer import metadata_hash
-
     want = meta.pop(METADATA_HASH_KEY, None)
-    if want is not None and want != metadata_hash(meta):
+    if want is not None and want != checks.metadata_hash(meta):
         raise RecordingError(
             f"{p}: the '{T.METADATA_NAME}' run metadata does not match its SHA-256 (damaged or "
             "edited); refusing to replay it",
@@ -173,11 +171,13 @@ def read_run(path: str | Path) -> RunData:
         elif isinstance(rec, Channel):
             topics[rec.id] = rec.topic
         elif isinstance(rec, Message):
-            topic = topics.get(rec.channel_id)
-            if topic is None:
+            found_topic = topics.get(rec.channel_id)
+            if found_topic is None:
                 pending.append(rec)
-            elif topic in by_topic:
-                by_topic[topic].append(checks.message(p, topic, rec.data, rec.log_time))
+            elif found_topic in by_topic:
+                by_topic[found_topic].append(
+                    checks.message(p, found_topic, rec.data, rec.log_time)
+                )
 
     complete, error = _scan(p, handle)
     for rec in pending:

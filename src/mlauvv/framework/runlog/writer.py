@@ -11,7 +11,6 @@ objects bit for bit and replaying them reproduces the logged estimates exactly.
 
 from __future__ import annotations
 
-import hashlib
 import json
 import math
 import warnings
@@ -28,6 +27,7 @@ from mlauvv.framework.core import safeio
 from mlauvv.framework.core.steps import Step
 from mlauvv.framework.core.types import Frame, FrameRecord
 from mlauvv.framework.runlog import topics as T
+from mlauvv.framework.runlog.checks import metadata_hash
 from mlauvv.framework.runlog.codec import (
     _mat,
     _num,
@@ -129,15 +129,6 @@ def _log_time(step: Step, seq: int, origin_ns: int = 0) -> int:
             "unsigned 64-bit nanoseconds (year 2554); was it given in ms or ns?"
         )
     return ns
-
-
-def metadata_hash(data: dict[str, str]) -> str:
-    """SHA-256 over the run metadata record (sorted key/value pairs, without the hash itself).
-
-    MCAP has no checksum over metadata records; with this a flipped byte is refused, not read.
-    """
-    body = json.dumps({k: v for k, v in data.items() if k != METADATA_HASH_KEY}, sort_keys=True)
-    return hashlib.sha256(body.encode()).hexdigest()
 
 
 def _quat_from_heading(heading: float | None) -> tuple[float, float, float, float]:
