@@ -148,8 +148,13 @@ def test_sigkill_leaves_a_temporary_file_that_reads_back_and_the_old_log(tmp_pat
     assert len(run) >= 10 and run.truncated
     # Every frame flushed before the kill is there, in order.
     assert run.seqs == list(range(len(run)))
-    # The killed run's lock is stale: the next run takes it over.
+    # The killed run's lock is stale: the next run takes it over and says where the partial
+    # file is; that file stays.
     assert main_ok(["fly", "synthetic:1:small:4", "--out", "run.mcap", "--force"], tmp_path)
+    err = (tmp_path / "stderr.txt").read_text()
+    assert f"warning: run.mcap: a run (process {proc.pid}) was killed" in err
+    assert f"partial output is kept as .run.mcap.{proc.pid}.part" in err
+    assert part.exists() and len(read_run(tmp_path / "run.mcap")) == 4
 
 
 def main_ok(args: list[str], tmp: Path) -> bool:

@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 import struct
-from typing import cast
 from pathlib import Path
+from typing import cast
 
 import cv2
 import numpy as np

@@ -22,6 +22,7 @@ import os
 import shutil
 import signal
 import threading
+import warnings
 from collections.abc import Iterable, Iterator, Mapping
 from pathlib import Path
 
@@ -30,6 +31,7 @@ from mlauvv.errors import ConfigError, DataError, MlauvvError
 __all__ = [
     "AtomicOutput",
     "Interrupted",
+    "OrphanedOutputWarning",
     "OutputLockedError",
     "Terminated",
     "atomic_path",
@@ -41,6 +43,10 @@ __all__ = [
     "signal_name",
     "terminate_cleanly",
 ]
+
+
+class OrphanedOutputWarning(UserWarning):
+    """A killed run left a partial output beside the target (kept, never overwritten)."""
 
 
 class OutputLockedError(DataError):
@@ -183,7 +189,16 @@ def _acquire(target: Path) -> Path:
                 except (OSError, ValueError):
                     pid = 0
                 if pid == os.getpid() or not _pid_alive(pid):
-                    # Left by a killed run (or a crashed write of the pid): take it over.
+                    # Left by a killed run (or a crashed write of the pid): take it over, and
+                    # say where that run's partial output is (it reads back to its last frame).
+                    orphan = target.with_name(f".{target.name}.{pid}.part")
+                    if pid != os.getpid() and orphan.exists():
+                        warnings.warn(
+                            f"{target}: a run (process {pid}) was killed while writing it; its "
+                            f"partial output is kept as {orphan}",
+                            OrphanedOutputWarning,
+                            stacklevel=3,
+                        )
                     lock.unlink(missing_ok=True)
                     continue
                 raise OutputLockedError(
