@@ -199,6 +199,9 @@ def sweep_q(
         check_particles(particles, "--particles", error=ConfigError)
     if plot is not None:
         check_plot_path(plot)
+        from mlauvv.framework.core.safeio import check_outputs
+
+        check_outputs({"--plot": plot}, inputs=[run_path], force=True)
     qs = sweep_values(n)
     run = _read(run_path)
     gate = _gate(run, gate_chi2)
@@ -258,6 +261,10 @@ def _plot(path, qs, errs, q_star, e_star, at1, vo, cv, title) -> None:
     ax.legend(fontsize=8)
     fig.tight_layout()
     p = Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(p, dpi=110)
-    plt.close(fig)
+    from mlauvv.framework.core.safeio import atomic_path
+
+    try:
+        with atomic_path(p) as tmp:  # a failed save leaves what was at ``p``
+            fig.savefig(tmp, dpi=110, format=p.suffix.lstrip(".").lower() or "png")
+    finally:
+        plt.close(fig)

@@ -364,7 +364,9 @@ def select_eval_command(
             "results": [r.__dict__ for r in rep.results],
             "class_maps": {str(k): v for k, v in rep.class_maps.items()},
         }  # fmt: skip
-        Path(json_out).write_text(json.dumps(doc, indent=1, allow_nan=True), encoding="utf-8")
+        safeio.check_outputs({"--json": json_out}, inputs=[table], force=True)
+        with safeio.atomic_path(json_out) as tmp:
+            tmp.write_text(json.dumps(doc, indent=1, allow_nan=True), encoding="utf-8")
 
 
 @app.command("export-aslib")
