@@ -38,7 +38,12 @@ def test_land_on_a_brighton_pair_rectified_with_the_gps_baseline_finds_the_groun
     out = tmp_path / "brighton.mcap"
     assert main(["land", str(pair_folder), "--out", str(out)]) == 0
     with open(out, "rb") as f:
-        msgs = [json.loads(m.data) for _, _, m in make_reader(f).iter_messages()]
+        # JSON channels only: the log also carries the left image and annotations as protobuf.
+        msgs = [
+            json.loads(m.data)
+            for _, ch, m in make_reader(f).iter_messages()
+            if ch.message_encoding == "json"
+        ]
     (d,) = [m for m in msgs if "height_m" in m]
     assert d["valid"], d["reason"]
     assert d["baseline_m"] == pytest.approx(13.45, abs=0.3)  # GPS distance of the exposures
