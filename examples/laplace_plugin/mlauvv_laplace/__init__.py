@@ -3,9 +3,7 @@
 import cv2
 import numpy as np
 
-from mlauvv import hookimpl
-from mlauvv.framework.core.base import Algorithm
-from mlauvv.framework.core.types import as_gray
+from mlauvv import Algorithm, as_gray, hookimpl
 
 
 class LaplaceEdges(Algorithm):
