@@ -26,6 +26,7 @@ EXPECTED_SPACES = {
     "features",
     "selectors",
     "fusers",
+    "flights",
 }
 
 

@@ -55,6 +55,8 @@ _LAZY: dict[str, str] = {
     "SafeAreaFinder": "mlauvv.framework.core.roles",
     "BoxTracker": "mlauvv.framework.core.roles",
     "FlightReader": "mlauvv.framework.core.roles",
+    "PoseReader": "mlauvv.framework.core.roles",
+    "SequenceReader": "mlauvv.framework.core.roles",
     "ROLES": "mlauvv.framework.core.roles",
 }
 
@@ -75,8 +77,10 @@ if TYPE_CHECKING:
         ImageFilter,
         Matcher,
         MatchResult,
+        PoseReader,
         SafeAreaFinder,
         Selector,
+        SequenceReader,
         StereoDistance,
         VisualOdometry,
     )
@@ -126,11 +130,13 @@ __all__ = [
     "Measurement",
     "MlauvvError",
     "PluginError",
+    "PoseReader",
     "ReferenceMap",
     "Registrar",
     "Registries",
     "SafeAreaFinder",
     "Selector",
+    "SequenceReader",
     "StereoDistance",
     "UnknownPluginError",
     "VisualOdometry",

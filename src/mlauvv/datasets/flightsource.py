@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any, Protocol, runtime_checkable
 
 from mlauvv.errors import ConfigError
+from mlauvv.framework.core.registry import Registries, registries
 from mlauvv.framework.core.types import Flight
 
 
@@ -80,27 +81,14 @@ class FactoryFlightSource:
         return self.factory()
 
 
-def parse_flight_source(text: str) -> FolderFlightSource | SyntheticFlightSource:
-    """``synthetic:SEED[:PRESET[:N_FRAMES]]`` or a flight folder path."""
-    if text.startswith("synthetic:"):
-        parts = text.split(":")[1:]
-        if not 1 <= len(parts) <= 3 or not parts[0]:
-            raise ConfigError(
-                f"flight {text!r}: expected synthetic:SEED[:PRESET[:N_FRAMES]], e.g. synthetic:0"
-            )
-        try:
-            seed = int(parts[0])
-            n = int(parts[2]) if len(parts) == 3 and parts[2] else None
-        except ValueError:
-            raise ConfigError(
-                f"flight {text!r}: SEED and N_FRAMES of synthetic:SEED[:PRESET[:N_FRAMES]] must "
-                "be integers"
-            ) from None
-        if n is not None and n < 1:
-            raise ConfigError(f"flight {text!r}: N_FRAMES must be at least 1")
-        preset = parts[1] if len(parts) >= 2 and parts[1] else "default"
-        return SyntheticFlightSource(seed=seed, preset=preset, n_frames=n)
-    return FolderFlightSource(path=str(text))
+def parse_flight_source(text: str, *, regs: Registries | None = None) -> FlightSource:
+    """The source of a flight spec: ``synthetic:SEED[:PRESET[:N_FRAMES]]``, a flight folder
+    path, or whatever a ``flights`` plugin with a ``source`` method accepts (the first reader
+    that accepts ``text`` wins: plugins first, the folder reader last)."""
+    for reader in (regs or registries()).flights.providers("source"):
+        if reader.accepts(text):
+            return reader.source(text)
+    raise ConfigError(f"flight {text!r}: no flight reader accepts it")
 
 
 def source_of(flight: Flight) -> FlightSource | None:

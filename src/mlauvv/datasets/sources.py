@@ -17,6 +17,7 @@ from pathlib import Path
 
 from mlauvv.datasets.exif import parse_exif_time, read_exif_pose
 from mlauvv.errors import DataError
+from mlauvv.framework.core.registry import registries
 
 ALIASES: dict[str, tuple[str, ...]] = {
     "file": ("file", "filename", "file_name", "image", "image_name", "img", "photo", "name"),
@@ -304,7 +305,7 @@ def _csv_score(rows: list[SourcePose], names: set[str]) -> int:
 _FIELD_ATTR = {"width": "size", "height": "size"}
 
 
-def _used_columns(rows: list[SourcePose], cols: dict[str, str]) -> str:
+def used_columns(rows: list[SourcePose], cols: dict[str, str]) -> str:
     """The CSV columns that gave a value to at least one row."""
     used = {
         col
@@ -314,7 +315,7 @@ def _used_columns(rows: list[SourcePose], cols: dict[str, str]) -> str:
     return ", ".join(sorted(used))
 
 
-def _looks_like_pose_log(path: Path) -> bool:
+def looks_like_pose_log(path: Path) -> bool:
     try:
         with path.open(newline="", encoding="utf-8-sig") as fh:
             header = next(csv.reader(fh), [])
@@ -340,24 +341,30 @@ def find_pose_source(
     a position wins; without one, the frames' EXIF GPS.
     """
     names = {p.name for p in frame_paths}
+    # Pose readers of the ``flights`` space (plugins first, the GPS CSV reader last).
+    readers = registries().flights.providers("read_poses")
     if given is not None:
         p = user_path(root, given, "poses CSV")
-        rows, cols = read_gps_csv(p)
-        return rows, f"{p.name} (columns {_used_columns(rows, cols)})"
+        # A file given by name is read by the first reader that accepts it, else as a CSV
+        # (whose reader then names what is wrong with it).
+        reader = next((r for r in readers if r.accepts(p)), None)
+        rows, desc = (reader or registries().flights.create("gps-csv")).read_poses(p)
+        return rows, f"{p.name} ({desc})"
     best = None
     skip = {s.resolve() for s in skip}
-    for p in walk(root, (".csv",)):
-        # A CSV with file names and positions is a pose log: its bad cells are errors, not a
-        # reason to look elsewhere.
-        if p.resolve() in skip or not _looks_like_pose_log(p):
-            continue
-        rows, cols = read_gps_csv(p)
-        score = _csv_score(rows, names)
-        if score and (best is None or score > best[0]):
-            best = (score, p, rows, cols)
+    for reader in readers:
+        for p in walk(root, tuple(reader.suffixes)):
+            # A file that looks like a pose log is one: its bad cells are errors, not a
+            # reason to look elsewhere.
+            if p.resolve() in skip or not reader.accepts(p):
+                continue
+            rows, desc = reader.read_poses(p)
+            score = _csv_score(rows, names)
+            if score and (best is None or score > best[0]):
+                best = (score, p, rows, desc)
     if best is not None:
-        _, p, rows, cols = best
-        return rows, f"{p.relative_to(root).as_posix()} (columns {_used_columns(rows, cols)})"
+        _, p, rows, desc = best
+        return rows, f"{p.relative_to(root).as_posix()} ({desc})"
     rows = poses_from_exif(frame_paths)
     if not any(r.lat is not None for r in rows):
         warn(f"no GPS CSV and no EXIF GPS in {root}: the flight has no positions")

@@ -29,7 +29,12 @@ def spaces_with_checks() -> list[str]:
 def _load_checks() -> None:
     # Importing the check modules registers their checks (once); selector checks import
     # scikit-learn, so they load only when asked for.
-    from mlauvv.testing import checks_images, checks_landing, checks_motion  # noqa: F401
+    from mlauvv.testing import (  # noqa: F401
+        checks_flights,
+        checks_images,
+        checks_landing,
+        checks_motion,
+    )
 
     if "selectors" not in _CHECKS:
         from mlauvv.testing import checks_selectors  # noqa: F401

@@ -32,6 +32,10 @@ SPACES: dict[str, tuple[tuple[str, ...], str]] = {
     "features": (("extract",), "feature extractors: image -> feature vector for selectors"),
     "selectors": (("predict",), "selectors: features -> pipeline (scikit-learn estimators)"),
     "fusers": (("update",), "fusers: filters combining odometry and absolute fixes"),
+    "flights": (
+        ("source", "read_poses", "sequence"),
+        "flight data: flight sources, pose logs, landing sequences (accepts + one role method)",
+    ),
 }
 
 
@@ -108,6 +112,15 @@ class Registry(Mapping[str, PluginInfo[T]]):
 
     def names(self) -> list[str]:
         return sorted(self._entries)
+
+    def providers(self, method: str) -> list[Any]:
+        """Default instances of the plugins having ``method``, in the order to ask them:
+        third-party before built-in, then higher ``priority`` (a class attribute, default 0)
+        first, then by name. How ``flights`` finds the reader of a spec: the first that
+        ``accepts`` it wins, so a plugin can take a format over from a built-in fallback."""
+        infos = [i for i in self._entries.values() if callable(getattr(i.factory, method, None))]
+        infos.sort(key=lambda i: (i.builtin, -getattr(i.factory, "priority", 0), i.name))
+        return [self.create(i.name) for i in infos]
 
     def create(self, name: str, **params: Any) -> T:
         """Instantiate plugin ``name`` with keyword ``params`` and check it can play its role."""
@@ -208,6 +221,8 @@ BUILTIN_PLUGIN_MODULES: tuple[str, ...] = (
     "mlauvv.plugins.vo",
     "mlauvv.plugins.landing",
     "mlauvv.plugins.features",
+    "mlauvv.datasets.readers",
+    "mlauvv.framework.landing.readers",
     "mlauvv.selectors.plugin",
 )
 """Modules holding the built-in ``mlauvv_register`` hooks, registered like third-party ones."""

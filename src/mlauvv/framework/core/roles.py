@@ -18,7 +18,9 @@ fusers      :class:`Fuser`              ``initialize``, ``predict``, ``update``,
 landing     :class:`StereoDistance`,    ``estimate(left, right, *, rig, ...)``,
             :class:`SafeAreaFinder`,    ``detect(left, right, *, rig, ...)``,
             :class:`BoxTracker`         ``start(image, box)``, ``track(image, box=None)``
-flights     :class:`FlightReader`       ``accepts(spec) -> bool``, ``open(spec, **kw) -> Flight``
+flights     :class:`FlightReader`,      ``accepts(spec)``, ``source(spec) -> FlightSource``,
+            :class:`PoseReader`,        ``accepts(path)``, ``read_poses(path)``,
+            :class:`SequenceReader`     ``accepts(spec)``, ``sequence(spec)``
 ==========  ==========================  ==========================================
 """
 
@@ -39,7 +41,6 @@ if TYPE_CHECKING:
     from pathlib import Path
 
     from mlauvv.framework.core.stereo_geometry import StereoRig
-    from mlauvv.framework.core.types import Flight
 
 
 # -- result types ------------------------------------------------------------------------
@@ -273,16 +274,35 @@ class BoxTracker(Protocol):
 
 @runtime_checkable
 class FlightReader(Protocol):
-    """``flights``: a flight source (``synthetic:...``, a folder, a bag...) opened as a Flight.
-
-    ``accepts(spec)`` says cheaply whether ``spec`` (a ``scheme:`` string or a path) is this
-    reader's; ``open(spec, **options)`` reads it. The first reader that accepts a spec wins,
-    built-ins last, so a plugin can add a format without editing mlauvv.
-    """
+    """``flights`` (sources): a flight spec (``synthetic:...``, a folder, a bag...) -> a
+    picklable :class:`~mlauvv.datasets.flightsource.FlightSource` whose ``open()`` gives the
+    Flight. ``accepts(spec)`` says cheaply whether the spec is this reader's; the first reader
+    that accepts wins, plugins before built-ins (see ``datasets/readers.py``)."""
 
     def accepts(self, spec: str | Path) -> bool: ...
 
-    def open(self, spec: str | Path, **options: Any) -> Flight: ...
+    def source(self, spec: str | Path) -> Any: ...
+
+
+@runtime_checkable
+class PoseReader(Protocol):
+    """``flights`` (pose logs): a log file -> per-frame ``SourcePose`` rows and a description;
+    ``suffixes`` are the file suffixes to look for in a folder being imported."""
+
+    suffixes: Sequence[str]
+
+    def accepts(self, spec: str | Path) -> bool: ...
+
+    def read_poses(self, path: str | Path) -> tuple[list[Any], str]: ...
+
+
+@runtime_checkable
+class SequenceReader(Protocol):
+    """``flights`` (landing): a spec -> a landing sequence of stereo frames (``mlauvv land``)."""
+
+    def accepts(self, spec: str | Path) -> bool: ...
+
+    def sequence(self, spec: str | Path) -> Any: ...
 
 
 ROLES: dict[str, tuple[type, ...]] = {
@@ -294,6 +314,6 @@ ROLES: dict[str, tuple[type, ...]] = {
     "selectors": (Selector,),
     "fusers": (Fuser,),
     "landing": (StereoDistance, SafeAreaFinder, BoxTracker),
-    "flights": (FlightReader,),
+    "flights": (FlightReader, PoseReader, SequenceReader),
 }
-"""The protocols of each space (a landing plugin plays one of three)."""
+"""The protocols of each space (a landing or flights plugin plays one of three)."""

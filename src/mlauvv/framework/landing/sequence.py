@@ -14,11 +14,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
 from mlauvv.errors import ConfigError, DataError
+from mlauvv.framework.core.registry import registries
 from mlauvv.framework.core.stereo_geometry import attitude_matrix, pixel_rays, project
 from mlauvv.framework.core.types import CameraIntrinsics
 
@@ -141,17 +141,12 @@ class SyntheticSequence:
 
 
 def open_sequence(spec: str):
-    """A landing sequence from a spec string (see the module docstring)."""
-    if spec == "synthetic" or spec.startswith("synthetic:"):
-        return SyntheticSequence(**parse_synthetic_spec(spec))
-    path = Path(spec)
-    if not path.exists():
-        raise DataError(
-            f"sequence {spec!r}: no such folder (and not a 'synthetic:key=value,...' spec)"
-        )
-    from mlauvv.datasets.motion_stereo import MotionStereoSequence
-
-    return MotionStereoSequence(path)
+    """A landing sequence from a spec string (see the module docstring and ``readers.py``)."""
+    # Readers of the ``flights`` space with a ``sequence`` method; plugins are asked first.
+    for reader in registries().flights.providers("sequence"):
+        if reader.accepts(spec):
+            return reader.sequence(spec)
+    raise DataError(f"sequence {spec!r}: no such folder (and not a 'synthetic:key=value,...' spec)")
 
 
 def finite_or_none(v) -> float | None:
