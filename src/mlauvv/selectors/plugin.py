@@ -1,23 +1,44 @@
-"""Registers the built-in selectors in space ``selectors`` (like any third-party plugin)."""
+"""Registers the built-in selectors in space ``selectors`` (like any third-party plugin).
+
+The classes are named as ``"module:Class"``, imported on first use: they import scikit-learn
+(and the Bayes network pgmpy), which ``mlauvv plugins`` and the commands that select nothing
+need not load.
+"""
 
 from __future__ import annotations
 
 from mlauvv.framework.core.hookspecs import hookimpl
-from mlauvv.selectors.baselines import OracleSelector, RandomSelector, SingleBestSelector
-from mlauvv.selectors.bayesnet import BayesNetSelector
-from mlauvv.selectors.mlp import MLPSelector
 
 
 @hookimpl
 def mlauvv_register(registrar) -> None:
-    registrar.add("selectors", "mlp", MLPSelector, "MLP, one hidden layer of 21 (the paper's best)")
     registrar.add(
-        "selectors", "bayes-net", BayesNetSelector, "discrete Bayes network, GA structure search"
+        "selectors",
+        "mlp",
+        "mlauvv.selectors.mlp:MLPSelector",
+        "MLP, one hidden layer of 21 (the paper's best)",
     )
     registrar.add(
-        "selectors", "single-best", SingleBestSelector, "best fixed pipeline on training data (SBS)"
+        "selectors",
+        "bayes-net",
+        "mlauvv.selectors.bayesnet:BayesNetSelector",
+        "discrete Bayes network, GA structure search",
     )
     registrar.add(
-        "selectors", "oracle", OracleSelector, "virtual best per frame from the table (VBS)"
+        "selectors",
+        "single-best",
+        "mlauvv.selectors.baselines:SingleBestSelector",
+        "best fixed pipeline on training data (SBS)",
     )
-    registrar.add("selectors", "random", RandomSelector, "uniformly random pipeline per frame")
+    registrar.add(
+        "selectors",
+        "oracle",
+        "mlauvv.selectors.baselines:OracleSelector",
+        "virtual best per frame from the table (VBS)",
+    )
+    registrar.add(
+        "selectors",
+        "random",
+        "mlauvv.selectors.baselines:RandomSelector",
+        "uniformly random pipeline per frame",
+    )

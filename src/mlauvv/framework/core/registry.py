@@ -7,6 +7,7 @@ build their own with :func:`build_registries`.
 
 from __future__ import annotations
 
+import functools
 import importlib
 import inspect
 from collections.abc import Callable, Iterable, Iterator, Mapping
@@ -41,17 +42,62 @@ SPACES: dict[str, tuple[tuple[str, ...], str]] = {
 
 @dataclass(frozen=True)
 class PluginInfo(Generic[T]):
-    """A registered plugin: how to make it and where it came from."""
+    """A registered plugin: how to make it and where it came from.
+
+    ``target`` is the factory itself or ``"module:attribute"``, imported on first use of
+    :attr:`factory`, so that listing plugins does not import a heavy dependency (scikit-learn
+    for the selectors).
+    """
 
     space: str
     name: str
-    factory: Callable[..., T]
+    target: Callable[..., T] | str
     description: str
     origin: str
+    role_methods: tuple[str, ...] = ()
+
+    @functools.cached_property
+    def factory(self) -> Callable[..., T]:
+        if not isinstance(self.target, str):
+            return self.target
+        modname, _, attr = self.target.partition(":")
+        try:
+            obj: Any = importlib.import_module(modname)
+            for part in attr.split("."):
+                obj = getattr(obj, part)
+        except (ImportError, AttributeError) as exc:
+            raise PluginError(
+                f"{self.space} plugin {self.name!r} from {self.origin}: cannot import "
+                f"{self.target!r}: {exc}"
+            ) from exc
+        _check_factory(self, obj)
+        return obj
 
     @property
     def builtin(self) -> bool:
         return self.origin == BUILTIN_ORIGIN
+
+
+def _check_factory(info: PluginInfo[Any], factory: Any) -> None:
+    """A factory must be callable, and a class must have one of the space's role methods;
+    a class is given the name it is registered under (the registry is that name's source)."""
+    if not callable(factory):
+        raise PluginError(f"{info.space} plugin {info.name!r} from {info.origin}: not callable")
+    if not inspect.isclass(factory):
+        return
+    if not any(callable(getattr(factory, m, None)) for m in info.role_methods):
+        raise PluginError(
+            f"{info.space} plugin {info.name!r} from {info.origin}: class "
+            f"{factory.__name__} lacks the role method "
+            f"{' or '.join(repr(m) for m in info.role_methods)}"
+        )
+    if not factory.__dict__.get("name"):
+        # A class carries the name it was first registered under (built-ins register first),
+        # so that directly built objects, scikit-learn clones and error messages know it too.
+        try:
+            factory.name = info.name
+        except (AttributeError, TypeError):  # a class that refuses new attributes
+            pass
 
 
 class Registry(Mapping[str, PluginInfo[T]]):
@@ -75,25 +121,14 @@ class Registry(Mapping[str, PluginInfo[T]]):
                 f"{self.space} plugin {info.name!r} is registered twice: by {prev.origin} and "
                 f"by {info.origin}"
             )
-        if not callable(info.factory):
-            raise PluginError(f"{self.space} plugin {info.name!r} from {info.origin}: not callable")
-        if inspect.isclass(info.factory):
-            present = [m for m in self.role_methods if callable(getattr(info.factory, m, None))]
-            if not present:
-                raise PluginError(
-                    f"{self.space} plugin {info.name!r} from {info.origin}: class "
-                    f"{info.factory.__name__} lacks the role method "
-                    f"{' or '.join(repr(m) for m in self.role_methods)}"
-                )
+        if not isinstance(info.target, str):
+            _check_factory(info, info.target)
+        elif ":" not in info.target:
+            raise PluginError(
+                f"{self.space} plugin {info.name!r} from {info.origin}: a lazy factory is "
+                f"'module:attribute', got {info.target!r}"
+            )
         self._entries[info.name] = info
-        if inspect.isclass(info.factory) and not info.factory.__dict__.get("name"):
-            # The registry is the one source of the name: a class carries the name it was first
-            # registered under (built-ins register first), so that directly built objects,
-            # scikit-learn clones and error messages know it too.
-            try:
-                info.factory.name = info.name
-            except (AttributeError, TypeError):  # a class that refuses new attributes
-                pass
 
     def __getitem__(self, name: str) -> PluginInfo[T]:
         try:
@@ -119,6 +154,7 @@ class Registry(Mapping[str, PluginInfo[T]]):
         first, then by name. How ``flights`` finds the reader of a spec: the first that
         ``accepts`` it wins, so a plugin can take a format over from a built-in fallback."""
         infos = [i for i in self._entries.values() if callable(getattr(i.factory, method, None))]
+        # (resolving the factories imports lazy ones: flights readers are all light)
         infos.sort(key=lambda i: (i.builtin, -getattr(i.factory, "priority", 0), i.name))
         return [self.create(i.name) for i in infos]
 
@@ -172,11 +208,17 @@ class Registrar:
         self.origin = origin
 
     def add(
-        self, space: str, name: str, factory: Callable[..., Any], description: str = ""
+        self, space: str, name: str, factory: Callable[..., Any] | str, description: str = ""
     ) -> None:
+        """Register ``factory`` (a class or callable, or ``"module:attribute"`` to import it
+        only when first used) under ``name`` in ``space``."""
         reg = self._registries.get(space)
-        description = description or _first_doc_line(factory)
-        reg._add(PluginInfo(space, name, factory, description, self.origin))
+        info = PluginInfo(space, name, factory, description, self.origin, reg.role_methods)
+        if not description:  # a lazy factory without a description is imported to read one
+            info = PluginInfo(
+                space, name, factory, _first_doc_line(info.factory), self.origin, reg.role_methods
+            )
+        reg._add(info)
 
 
 def _first_doc_line(obj: Any) -> str:
