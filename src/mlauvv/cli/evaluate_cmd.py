@@ -7,10 +7,10 @@ from pathlib import Path
 
 import typer
 from rich.console import Console
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 from rich.table import Table
 
 from mlauvv.cli import app, console, err_console
+from mlauvv.cli.progress import progress_bar
 from mlauvv.datasets.flightsource import parse_flight_source
 from mlauvv.errors import ConfigError
 from mlauvv.framework.core import safeio
@@ -147,13 +147,7 @@ def _evaluate(fl, source, specs, out, scheduler, workers, prior_offset, seed, wi
         f"evaluating {len(specs)} pipelines on {total} frames of {fl.name}"
         + (f" on {scheduler}" if scheduler else "")
     )
-    columns = (
-        TextColumn("{task.description}"),
-        BarColumn(),
-        MofNCompleteColumn(),
-        TimeRemainingColumn(),
-    )
-    with Progress(*columns, console=err_console, transient=True) as bar:
+    with progress_bar("{task.description}", eta=True, stderr=True) as bar:
         task = bar.add_task("frames", total=total)
         table = evaluate_flight(
             source,

@@ -13,10 +13,10 @@ from pathlib import Path
 import numpy as np
 import typer
 from rich.markup import escape
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
 from rich.table import Table
 
 from mlauvv.cli import app, console
+from mlauvv.cli.progress import progress_bar
 
 flight_app = typer.Typer(
     name="flight",
@@ -26,16 +26,6 @@ flight_app = typer.Typer(
     pretty_exceptions_enable=False,
 )
 app.add_typer(flight_app, name="flight")
-
-
-def _progress() -> Progress:
-    return Progress(
-        TextColumn("[progress.description]{task.description}"),
-        BarColumn(),
-        MofNCompleteColumn(),
-        console=console,
-        transient=True,
-    )
 
 
 @flight_app.command("info")
@@ -49,7 +39,7 @@ def info_command(
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         flight = load_flight(folder)
-    with _progress() as bar:
+    with progress_bar() as bar:
         task = bar.add_task("checking frames", total=len(flight.records))
         sizes = check_frames(flight, progress=lambda i, n: bar.update(task, completed=i))
     console.print(summary_table(flight, sizes))
@@ -106,7 +96,7 @@ def render_command(
         # whole frame): a failed render leaves the flight that was there.
         stage = safeio.staging_folder(out)
         try:
-            with _progress() as bar:
+            with progress_bar() as bar:
                 task = bar.add_task("rendering frames", total=len(flight.records))
                 write_flight_folder(
                     flight,

@@ -13,7 +13,8 @@ import typer
 from rich.markup import escape
 
 from mlauvv.cli import console
-from mlauvv.cli.flight_cmd import _progress, flight_app
+from mlauvv.cli.flight_cmd import flight_app
+from mlauvv.cli.progress import progress_bar
 from mlauvv.errors import InputError
 
 
@@ -112,7 +113,7 @@ def import_command(
         raise InputError(f"--*-topic options apply to ROS bags; {folder} is not one")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", FlightImportWarning)  # printed below from the result
-        with _progress() as bar:
+        with progress_bar() as bar:
             task = bar.add_task("calibrating from image motion", total=None)
             result = import_flight(
                 folder,
@@ -148,7 +149,7 @@ def _import_bag(bag, out, topics, reference, crs, altitude, ground, focal_mm, se
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", FlightImportWarning)  # printed below from the result
-        with _progress() as bar:
+        with progress_bar() as bar:
             task = bar.add_task("reading the bag", total=None)
             result, found, chosen = import_bag(
                 bag, out=out, topics=topics, reference=reference, crs=crs, altitude=altitude,

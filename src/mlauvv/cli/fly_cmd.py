@@ -7,11 +7,11 @@ from pathlib import Path
 from typing import Any
 
 import typer
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 from rich.table import Table
 
 from mlauvv.cli import app, console
 from mlauvv.cli.options import parse_params
+from mlauvv.cli.progress import progress_bar
 from mlauvv.datasets.flightsource import parse_flight_source
 from mlauvv.errors import ConfigError
 from mlauvv.framework.core import safeio
@@ -136,15 +136,7 @@ def fly_and_report(
 
     ``as_json``: no bar and no text; one JSON document (:func:`fly_json`) on stdout instead.
     """
-    with Progress(
-        TextColumn("flying"),
-        BarColumn(),
-        MofNCompleteColumn(),
-        TimeRemainingColumn(),
-        console=console,
-        disable=not show_progress or as_json,
-        transient=True,
-    ) as bar:
+    with progress_bar("flying", eta=True, disable=not show_progress or as_json) as bar:
         task = bar.add_task("fly", total=len(flight))
         result = run_fly(
             flight,

@@ -12,10 +12,10 @@ from pathlib import Path
 
 import numpy as np
 import typer
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
 from rich.table import Table
 
 from mlauvv.cli import app, console
+from mlauvv.cli.progress import progress_bar
 from mlauvv.errors import ConfigError, DataError
 from mlauvv.framework.core import safeio
 
@@ -52,16 +52,6 @@ DROP_OPT = typer.Option(
 )
 
 
-def _progress() -> Progress:
-    return Progress(
-        TextColumn("[progress.description]{task.description}"),
-        BarColumn(),
-        MofNCompleteColumn(),
-        console=console,
-        transient=True,
-    )
-
-
 def _open_flight(text: str):
     from mlauvv.datasets.flightsource import parse_flight_source
 
@@ -72,7 +62,7 @@ def _features_df(flight_text: str, spec: str, frames=None):
     from mlauvv.selectors.featuretable import compute_feature_table
 
     flight = _open_flight(flight_text)
-    with _progress() as bar:
+    with progress_bar() as bar:
         task = bar.add_task(
             "features", total=len(frames) if frames is not None else len(flight.records)
         )

@@ -22,6 +22,7 @@ position-only state keeps the likelihood of a position fix well posed.
 
 from __future__ import annotations
 
+import inspect
 import math
 from typing import Any
 
@@ -231,27 +232,14 @@ class NextPF(FuserBase):
 class GaussianPF(NextPF):
     """The standard particle filter: NExt-PF with ``q = 1`` (Gaussian likelihood, eq. 7)."""
 
-    def __init__(
-        self,
-        *,
-        n_particles: int = 1000,
-        process_noise: float = 1.0,
-        lost_sigma: float = 10.0,
-        fix_sigma: float = 5.0,
-        resample_threshold: float = 0.5,
-        resampler: str = "systematic",
-        reinit_after: int = 3,
-    ) -> None:
-        super().__init__(
-            q=1.0,
-            n_particles=n_particles,
-            process_noise=process_noise,
-            lost_sigma=lost_sigma,
-            fix_sigma=fix_sigma,
-            resample_threshold=resample_threshold,
-            resampler=resampler,
-            reinit_after=reinit_after,
-        )
+    def __init__(self, **params: Any) -> None:
+        # NExt-PF's parameters but q, which is 1: one list of parameters, kept by NextPF.
+        super().__init__(q=1.0, **params)
+
+    # get_params, the registry's checks and help text read NextPF's signature without q.
+    __init__.__signature__ = (  # type: ignore[attr-defined]
+        lambda sig: sig.replace(parameters=[p for n, p in sig.parameters.items() if n != "q"])
+    )(inspect.signature(NextPF.__init__))
 
 
 class KalmanFuser(FuserBase):

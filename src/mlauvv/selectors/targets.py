@@ -26,19 +26,10 @@ import numpy as np
 import pandas as pd
 
 from mlauvv.errors import ConfigError, DataError, InputError
+from mlauvv.framework.evaluation.performance import COLUMNS
 
-TABLE_COLUMNS = (
-    "frame",
-    "frame_name",
-    "pipeline",
-    "label",
-    "error_m",
-    "runtime_ms",
-    "confidence",
-    "valid",
-    "reason",
-)
-"""The PerformanceTable column contract (one row per frame x pipeline)."""
+# The PerformanceTable column contract (one row per frame x pipeline), defined once.
+TABLE_COLUMNS = COLUMNS
 
 # criteria name -> table column; aliases accepted so that column names work too.
 CRITERIA_COLUMNS: dict[str, str] = {

@@ -164,28 +164,6 @@ def navigation_table(log: FlightLog, extra: dict[str, np.ndarray]) -> list[Table
     return rows
 
 
-def fly_flight(
-    navigator: Navigator,
-    flight: Flight,
-    *,
-    seed: int = 0,
-    on_step: Callable[[Step], None] | None = None,
-) -> FlightLog:
-    """Run ``navigator`` over ``flight`` and keep the log."""
-    if len(flight) == 0:
-        raise DataError(f"flight {flight.name!r} has no frames")
-    log = FlightLog()
-    t0 = time.perf_counter()
-    for step in navigator.run(flight, rng=np.random.default_rng(seed)):
-        if log.start is None:
-            log.start = np.asarray(navigator.start_, float)
-        log.add(step)
-        if on_step is not None:
-            on_step(step)
-    log.wall_s = time.perf_counter() - t0
-    return log
-
-
 def check_plot_path(path: str | Path, option: str = "--plot") -> Path:
     """``path`` with an image suffix matplotlib can write (checked before any work is done)."""
     from matplotlib.backend_bases import FigureCanvasBase
