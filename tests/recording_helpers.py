@@ -16,14 +16,14 @@ from mlauvv.framework.runlog.writer import RunWriter, run_metadata
 PIPELINE = "gauss+canny+ncc"
 
 
-def line_flight(n_frames: int = 8, *, start_index: int = 0) -> Flight:
+def line_flight(n_frames: int = 8, *, start_index: int = 0, crs: str | None = None) -> Flight:
     """``n_frames`` along a straight line over the textured reference (4.3 m a frame)."""
     ref = textured_reference(0)
     recs = [
         make_record(i, map_of_pixel(ref, 200 + 8 * i, 250 + 3 * i), 30.0 + i)
         for i in range(start_index, start_index + n_frames)
     ]
-    return Flight(recs, functools.partial(_load, ref), ref, name="line", crs=ref.crs)
+    return Flight(recs, functools.partial(_load, ref), ref, name="line", crs=crs or ref.crs)
 
 
 def fly_and_record(

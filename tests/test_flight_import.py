@@ -28,8 +28,7 @@ from mlauvv.datasets.track import (
     track_headings,
 )
 from mlauvv.errors import DataError
-from mlauvv.framework.core.latlon import utm_to_latlon
-from mlauvv.framework.core.utm import latlon_to_utm, utm_zone
+from mlauvv.framework.core.geo import latlon_to_utm, utm_to_latlon, utm_zone
 
 GSD = 0.1  # m/px of the synthetic ground
 E0, N0 = 500000.0, 4100000.0  # map position of ground pixel (0, 0)

@@ -14,7 +14,7 @@ from mcap.writer import Writer
 from mcap_protobuf.decoder import DecoderFactory
 
 from mlauvv.errors import DataError, RecordingError
-from mlauvv.framework.core.latlon import utm_to_latlon
+from mlauvv.framework.core.geo import utm_to_latlon
 from mlauvv.framework.core.types import Measurement
 from mlauvv.framework.navigation.navigator import Choice, Fault, NavigatorConfig
 from mlauvv.framework.navigation.replay import refuse_run
@@ -161,6 +161,22 @@ def test_plain_mcap_reader_decodes_foxglove_topics(flown):
     _, pose = decoded[T.ESTIMATE_POSE.topic][3]
     origin = np.round(steps[0].truth)
     assert pose.pose.position.x == pytest.approx(steps[3].estimate[0] - origin[0])
+
+
+def test_a_nad83_flight_gets_wgs84_location_topics(tmp_path):
+    """Any CRS PROJ knows gives location fixes, not only WGS84 / UTM (here NAD83 / UTM 14N)."""
+    import pyproj
+
+    path = tmp_path / "nad83.mcap"
+    steps = fly_and_record(path, line_flight(3, crs="EPSG:26914"), max_particles=10)
+    with open(path, "rb") as fh:
+        reader = make_reader(fh, decoder_factories=[DecoderFactory()])
+        fixes = [p for _, _, _, p in reader.iter_decoded_messages(topics=[T.TRUTH_FIX.topic])]
+    assert len(fixes) == 3
+    to_ll = pyproj.Transformer.from_crs("EPSG:26914", "EPSG:4326", always_xy=True)
+    lon, lat = to_ll.transform(*steps[1].truth)
+    assert (fixes[1].latitude, fixes[1].longitude) == pytest.approx((lat, lon), abs=1e-9)
+    assert 35 < lat < 50 and -105 < lon < -93  # UTM 14N: the US Great Plains
 
 
 def test_truncated_run_reads_up_to_its_last_chunk_with_a_warning(flown, tmp_path):

@@ -55,11 +55,11 @@ from mlauvv.datasets.track import (
     measure_pair_motion,
 )
 from mlauvv.errors import DataError, GeoreferenceError, InputError, MlauvvError
+from mlauvv.framework.core.geo import from_wgs84, known_crs, utm_epsg, utm_zone
 from mlauvv.framework.core.georef import find_world_file
 from mlauvv.framework.core.imageio import IMAGE_SUFFIXES, image_size
 from mlauvv.framework.core.times import datetimes_to_seconds, numeric_unit
 from mlauvv.framework.core.types import Flight, ReferenceMap
-from mlauvv.framework.core.utm import latlon_to_utm, parse_utm_epsg, utm_epsg, utm_zone
 
 
 class FlightImportWarning(UserWarning):
@@ -392,7 +392,7 @@ def _positions(rows, crs, notes, warn) -> tuple[np.ndarray, str | None]:
         lat = float(np.median([rows[i].lat for i in has_ll]))
         lon = float(np.median([rows[i].lon for i in has_ll]))
         target = utm_epsg(utm_zone(lat, lon), lat >= 0)
-    zone = parse_utm_epsg(target) if target else None
+    convertible = known_crs(target)
     used = set()
     for i, r in enumerate(rows):
         same_crs = r.epsg is None or target is None or r.epsg == target
@@ -400,12 +400,12 @@ def _positions(rows, crs, notes, warn) -> tuple[np.ndarray, str | None]:
             pos[i] = (r.easting, r.northing)
             used.add("easting/northing")
         elif r.lat is not None and r.lon is not None:
-            if zone is None:
+            if not convertible:
                 raise GeoreferenceError(
-                    f"{r.where}: cannot convert latitude/longitude to {target}: only WGS84 / UTM "
-                    "(EPSG:326zz, EPSG:327zz) is supported; pass --crs"
+                    f"{r.where}: cannot convert latitude/longitude to {target}: not a map "
+                    "projection PROJ knows (e.g. EPSG:32617, EPSG:26914); pass --crs"
                 )
-            e, nn = latlon_to_utm(r.lat, r.lon, zone=zone[0], north=zone[1])
+            e, nn = from_wgs84(str(target), r.lat, r.lon)
             pos[i] = (float(e), float(nn))
             used.add(f"latitude/longitude converted to {target}")
         elif r.easting is not None:

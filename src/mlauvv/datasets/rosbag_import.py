@@ -217,7 +217,7 @@ def _path_text(p: Path, base: Path) -> str:
 
 
 def _utm_of(lat: np.ndarray, lon: np.ndarray) -> str:
-    from mlauvv.framework.core.utm import utm_epsg, utm_zone
+    from mlauvv.framework.core.geo import utm_epsg, utm_zone
 
     if not lat.size:
         raise DataError("the GNSS topic has no valid fix")

@@ -6,42 +6,16 @@ flew, ``flight.time_origin_ns`` (Unix ns of its time 0; see :func:`time_origin_n
 
 from __future__ import annotations
 
-import functools
 import math
-from collections.abc import Callable
 from datetime import UTC, datetime
 from typing import Any
 
 import numpy as np
 
-from mlauvv.errors import GeoreferenceError
+from mlauvv.framework.core.geo import wgs84_transform as wgs84_transform  # re-exported
 
 CHI2_2DOF_95 = 5.991464547107979
 """95 % quantile of the chi-square distribution with 2 degrees of freedom."""
-
-
-@functools.lru_cache(maxsize=16)  # a pyproj Transformer takes milliseconds to build
-def wgs84_transform(crs: str | None) -> Callable[[Any, Any], tuple[np.ndarray, np.ndarray]] | None:
-    """``(easting, northing) -> (lon, lat)`` degrees for ``crs`` (None when ``crs`` is None).
-
-    Any CRS pyproj knows is accepted; one it does not know raises :class:`GeoreferenceError`.
-    """
-    if not crs:
-        return None
-    from pyproj import CRS, Transformer
-    from pyproj.exceptions import CRSError
-
-    try:
-        src = CRS.from_user_input(crs)
-    except CRSError as exc:
-        raise GeoreferenceError(f"CRS {crs!r} is not one pyproj knows: {exc}") from exc
-    tr = Transformer.from_crs(src, "EPSG:4326", always_xy=True)
-
-    def to_lonlat(e: Any, n: Any) -> tuple[np.ndarray, np.ndarray]:
-        lon, lat = tr.transform(np.asarray(e, float), np.asarray(n, float))
-        return np.asarray(lon, float), np.asarray(lat, float)
-
-    return to_lonlat
 
 
 def time_origin_ns(meta: dict[str, Any] | None) -> int | None:

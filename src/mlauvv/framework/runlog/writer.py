@@ -484,7 +484,7 @@ class RunWriter:
                     )  # radians clockwise from north
                 if cov is not None and np.isfinite(cov).all():
                     c = np.zeros((3, 3))
-                    c[:2, :2] = cov  # UTM grid axes ~ east/north (meridian convergence ignored)
+                    c[:2, :2] = cov  # grid axes ~ east/north (meridian convergence ignored)
                     loc.position_covariance.extend(c.ravel().tolist())
                     loc.position_covariance_type = LocationFix.PositionCovarianceType.KNOWN
                 self._proto(fix_t.topic, t_ns, loc)
