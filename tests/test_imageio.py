@@ -32,6 +32,26 @@ def test_header_size_without_decoding(jpeg, tmp_path):
     assert image_size(png) == (9, 7)
 
 
+@pytest.mark.parametrize("orientation", [1, 3, 6, 8])
+def test_header_size_honours_the_exif_orientation_as_decoding_does(tmp_path, orientation):
+    from PIL import Image
+
+    p = tmp_path / f"rot{orientation}.jpg"
+    exif = Image.Exif()
+    exif[274] = orientation  # Orientation: 6 and 8 are stored on their side
+    pixels = (np.random.default_rng(1).random((60, 80, 3)) * 255).astype(np.uint8)
+    Image.fromarray(pixels).save(p, exif=exif)
+    h, w = read_image(p).shape[:2]
+    assert image_size(p) == (w, h)
+    assert (w, h) == ((60, 80) if orientation in (6, 8) else (80, 60))
+
+
+def test_a_tiff_size_from_its_header(tmp_path):
+    p = tmp_path / "f.tif"
+    cv2.imwrite(str(p), np.zeros((11, 13), np.uint8))
+    assert image_size(p) == (13, 11)
+
+
 def test_missing_file(tmp_path):
     with pytest.raises(ImageReadError, match="not found.*nope.png"):
         read_image(tmp_path / "nope.png")

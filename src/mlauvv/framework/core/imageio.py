@@ -188,19 +188,47 @@ def _looks_truncated(data: np.ndarray) -> bool:
 
 
 def image_size(path: str | Path) -> tuple[int, int]:
-    """``(width, height)`` from the header alone (fast), else by decoding.
+    """``(width, height)`` of an image as :func:`read_image` decodes it, from its header alone
+    (fast), else by decoding.
 
-    Raises :class:`ImageReadError` for a missing or unreadable file, or one larger than the
-    image limits (see :func:`check_header`).
+    The EXIF orientation is honoured, read by Pillow without decoding: an image stored on its
+    side (Orientation 5-8) is decoded upright by OpenCV, so its width and height swap. Raises
+    :class:`ImageReadError` for a missing or unreadable file, or one larger than the image
+    limits (see :func:`check_header`).
     """
     p = Path(path)
     if not p.is_file():
         raise ImageReadError(f"image file not found: {p}", path=p)
     wh = check_header(p)
     if wh is not None:
-        return wh
+        # 274 is the EXIF Orientation tag; 5..8 are the transposed (quarter-turn) ones.
+        return (wh[1], wh[0]) if _exif_orientation(p) in (5, 6, 7, 8) else wh
     img = read_image(p, gray=True)
     return img.shape[1], img.shape[0]
+
+
+def _exif_orientation(p: Path) -> int | None:
+    """The EXIF orientation in the header (JPEG/TIFF tags, a PNG eXIf chunk before the
+    pixels), by Pillow without decoding; None when there is none or Pillow cannot tell."""
+    import warnings
+
+    from PIL import Image
+
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", Image.DecompressionBombWarning)
+            im = Image.open(p)
+        with im:
+            if im.format == "PNG":  # getexif() would decode a PNG to find a late chunk
+                raw = im.info.get("exif")
+                if not raw:
+                    return None
+                exif = Image.Exif()
+                exif.load(raw)
+                return exif.get(274)
+            return im.getexif().get(274)
+    except (OSError, ValueError, SyntaxError, Image.DecompressionBombError):
+        return None  # not an image Pillow reads: its decoder says what is wrong, later
 
 
 def _jpeg_size(fh) -> tuple[int, int] | None:
