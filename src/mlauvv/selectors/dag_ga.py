@@ -21,6 +21,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
+import networkx as nx
 import numpy as np
 
 from mlauvv.errors import ConfigError
@@ -28,40 +29,27 @@ from mlauvv.errors import ConfigError
 LocalScore = Callable[[int, tuple[int, ...]], float]
 
 
+def _graph(A: np.ndarray) -> nx.DiGraph:
+    return nx.from_numpy_array(np.asarray(A, dtype=bool), create_using=nx.DiGraph)
+
+
 def reaches(A: np.ndarray, src: int, dst: int) -> bool:
-    """True when a directed path ``src ~> dst`` exists in adjacency ``A`` (BFS)."""
-    seen = np.zeros(A.shape[0], dtype=bool)
-    stack = [src]
-    seen[src] = True
-    while stack:
-        u = stack.pop()
-        for w in np.flatnonzero(A[u]):
-            if w == dst:
-                return True
-            if not seen[w]:
-                seen[w] = True
-                stack.append(int(w))
-    return False
+    """True when a directed path ``src ~> dst`` (``src != dst``) exists in adjacency ``A``."""
+    return bool(nx.has_path(_graph(A), src, dst))
 
 
 def is_acyclic(A: np.ndarray) -> bool:
-    """Kahn's algorithm: a graph is a DAG iff all nodes can be peeled off in order."""
-    return topological_order(A) is not None
+    """Whether adjacency ``A`` is a directed acyclic graph."""
+    return bool(nx.is_directed_acyclic_graph(_graph(A)))
 
 
 def topological_order(A: np.ndarray) -> list[int] | None:
-    """A topological order of ``A``, or None if ``A`` has a cycle."""
-    indeg = A.sum(axis=0).astype(np.int64)
-    ready = sorted(np.flatnonzero(indeg == 0).tolist())
-    order: list[int] = []
-    while ready:
-        u = ready.pop(0)
-        order.append(u)
-        for w in np.flatnonzero(A[u]):
-            indeg[w] -= 1
-            if indeg[w] == 0:
-                ready.append(int(w))
-    return order if len(order) == A.shape[0] else None
+    """The topological order of ``A`` that takes the smallest ready node first (so it is
+    deterministic), or None if ``A`` has a cycle."""
+    try:
+        return [int(v) for v in nx.lexicographical_topological_sort(_graph(A))]
+    except nx.NetworkXUnfeasible:
+        return None
 
 
 def random_dag(m: int, max_indegree: int, rng: np.random.Generator, p: float = 0.3) -> np.ndarray:
