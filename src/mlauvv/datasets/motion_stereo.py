@@ -24,6 +24,7 @@ import numpy as np
 
 from mlauvv.errors import DataError
 from mlauvv.framework.core.imageio import read_image
+from mlauvv.framework.core.keypoints import keypoint_array, matched_points
 from mlauvv.framework.core.types import CameraIntrinsics
 
 IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".tif", ".tiff")
@@ -56,12 +57,9 @@ def rectify_pair(
     kb, db = sift.detectAndCompute(b, None)
     if da is None or db is None or len(ka) < min_inliers or len(kb) < min_inliers:
         raise DataError("motion stereo: too few SIFT features to relate the two views")
-    pairs = cv2.BFMatcher().knnMatch(da, db, k=2)
-    good = [p[0] for p in pairs if len(p) == 2 and p[0].distance < 0.8 * p[1].distance]
-    if len(good) < min_inliers:
-        raise DataError(f"motion stereo: only {len(good)} SIFT matches (< {min_inliers})")
-    pa = np.float32([ka[m.queryIdx].pt for m in good])
-    pb = np.float32([kb[m.trainIdx].pt for m in good])
+    pa, pb = matched_points(keypoint_array(ka), da, keypoint_array(kb), db, ratio=0.8)
+    if len(pa) < min_inliers:
+        raise DataError(f"motion stereo: only {len(pa)} SIFT matches (< {min_inliers})")
     e, mask = cv2.findEssentialMat(pa, pb, k, cv2.RANSAC, 0.999, 1.0)
     if e is None or e.shape != (3, 3):
         raise DataError("motion stereo: no essential matrix")

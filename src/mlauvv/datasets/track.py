@@ -23,6 +23,7 @@ import numpy as np
 
 from mlauvv.errors import DataError
 from mlauvv.framework.core.imageio import read_image
+from mlauvv.framework.core.keypoints import keypoint_array, matched_points, ransac_similarity
 
 
 def wrap180(deg: np.ndarray | float) -> np.ndarray:
@@ -125,13 +126,12 @@ def measure_pair_motion(
                 cv2.resize(gray, None, fx=s, fy=s, interpolation=cv2.INTER_AREA) if s < 1 else gray
             )
             kp, desc = sift.detectAndCompute(small, None)
-            pts = np.float32([q.pt for q in kp]).reshape(-1, 2) / s
+            pts = keypoint_array(kp) / s
             for old in [o for o in cache if o < k - 1]:  # pairs advance: keep memory flat
                 del cache[old]
             cache[k] = (pts, desc, (w, h))
         return cache[k]
 
-    matcher = cv2.BFMatcher(cv2.NORM_L2)
     out: list[PairMotion] = []
     for done, i in enumerate(cand, start=1):
         pa, da, (w, h) = features(i)
@@ -140,15 +140,10 @@ def measure_pair_motion(
             progress(done, len(cand))
         if da is None or db is None or len(da) < 8 or len(db) < 8:
             continue
-        knn = matcher.knnMatch(da, db, k=2)
-        good = [m[0] for m in knn if len(m) == 2 and m[0].distance < 0.75 * m[1].distance]
-        if len(good) < 15:
+        src, dst = matched_points(pa, da, pb, db, ratio=0.75)
+        if len(src) < 15:
             continue
-        src = pa[[g.queryIdx for g in good]]
-        dst = pb[[g.trainIdx for g in good]]
-        m, inl = cv2.estimateAffinePartial2D(
-            src, dst, method=cv2.RANSAC, ransacReprojThreshold=3.0 * w / min(w, max_width)
-        )
+        m, inl = ransac_similarity(src, dst, 3.0 * w / min(w, max_width))
         if m is None or inl is None or int(inl.sum()) < 12:
             continue
         scale = math.hypot(m[0, 0], m[1, 0])

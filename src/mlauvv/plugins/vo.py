@@ -38,6 +38,7 @@ from mlauvv.errors import ConfigError, InputError, UnknownPluginError
 from mlauvv.framework.core.base import Algorithm
 from mlauvv.framework.core.geometry import image_to_ground
 from mlauvv.framework.core.hookspecs import hookimpl
+from mlauvv.framework.core.keypoints import keypoint_array, matched_points, ransac_similarity
 from mlauvv.framework.core.types import Frame, Measurement
 
 
@@ -65,9 +66,7 @@ def _residuals(
 
 
 def _fit_similarity(p0, p1, c0, c1, k0, k1, altitude, ransac_px):
-    m, mask = cv2.estimateAffinePartial2D(
-        p0, p1, method=cv2.RANSAC, ransacReprojThreshold=ransac_px, maxIters=2000, confidence=0.999
-    )
+    m, mask = ransac_similarity(p0, p1, ransac_px, max_iters=2000, confidence=0.999)
     if m is None:
         raise MotionError("RANSAC found no similarity")
     inl = mask.ravel().astype(bool)
@@ -316,17 +315,6 @@ def _sharpness(g: np.ndarray) -> float:
     return float(cv2.Laplacian(g, cv2.CV_32F).var())
 
 
-def _ratio_matches(d0, d1, norm: int, ratio: float) -> list[tuple[int, int]]:
-    if d0 is None or d1 is None or len(d0) < 2 or len(d1) < 2:
-        return []
-    pairs = cv2.BFMatcher(norm).knnMatch(d0, d1, k=2)
-    return [
-        (m.queryIdx, m.trainIdx)
-        for m, *rest in pairs
-        if rest and m.distance < ratio * rest[0].distance
-    ]
-
-
 class _DescriptorVO(FeatureVO):
     def _detector(self, n_features: int):
         raise NotImplementedError
@@ -365,9 +353,9 @@ class _DescriptorVO(FeatureVO):
             k0, d0 = det.detectAndCompute(g0, None)
         k1, d1 = det.detectAndCompute(g1, None)
         self.last_detection_ = (key, g1.copy(), k1, d1)
-        pairs = _ratio_matches(d0, d1, self.norm, self.ratio)
-        p0 = np.array([k0[i].pt for i, _ in pairs], np.float32).reshape(-1, 2)
-        p1 = np.array([k1[j].pt for _, j in pairs], np.float32).reshape(-1, 2)
+        p0, p1 = matched_points(
+            keypoint_array(k0), d0, keypoint_array(k1), d1, ratio=self.ratio, norm=self.norm
+        )
         return p0, p1, {"n_keypoints": [len(k0), len(k1)]}
 
 
