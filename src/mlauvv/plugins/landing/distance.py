@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from mlauvv.errors import InputError
+from mlauvv.framework.core.base import Algorithm
 from mlauvv.framework.core.stereo_geometry import (
     StereoRig,
     attitude_matrix,
@@ -193,3 +194,72 @@ def distance_from_matches(
         timings_ms=timings,
         source=source,
     )
+
+
+class StereoDistanceBase(Algorithm):
+    """The stages every disparity source shares: checks of the pair, the box and the prior,
+    then :func:`distance_from_matches` (RANSAC plane, Ed). A subclass gives ``label`` and
+    ``_matches`` and keeps ``seed``, ``ransac_iterations``, ``ransac_threshold_px`` and
+    ``min_inliers`` among its parameters."""
+
+    label = "stereo"
+    """The name in messages when the object was not made through the registry."""
+
+    seed: int
+    ransac_iterations: int
+    ransac_threshold_px: float
+    min_inliers: int
+
+    def _matches(
+        self,
+        lg: np.ndarray,
+        rg: np.ndarray,
+        box: Box,
+        *,
+        disparity_prior: float | None,
+        timings: dict[str, float],
+    ) -> StereoMatches:
+        raise NotImplementedError
+
+    def _check_prior(self, disparity_prior: float | None) -> None:
+        if disparity_prior is not None and not math.isfinite(disparity_prior):
+            raise InputError(
+                f"landing '{self.label}': disparity prior must be finite, got {disparity_prior!r}"
+            )
+
+    def estimate(
+        self,
+        left: np.ndarray,
+        right: np.ndarray,
+        *,
+        rig: StereoRig,
+        box: Box | None = None,
+        attitude: tuple[float, float, float] = (0.0, 0.0, 0.0),
+        disparity_prior: float | None = None,
+    ) -> StereoEstimate:
+        """Distance to ``box`` (default: the whole image) from a rectified pair.
+
+        ``left``/``right`` uint8 (H, W) or BGR of one size; ``attitude`` (roll, pitch, yaw) deg
+        of the left camera (from the IMU). A box leaving the image, no texture, no positive
+        disparity or too few plane inliers give an invalid estimate with the reason.
+        """
+        lg, rg = check_pair(left, right)
+        h, w = lg.shape
+        box, inside = check_box((0, 0, w, h) if box is None else box, lg.shape)
+        src = f"landing {self.name or self.label}"
+        if not inside:
+            return StereoEstimate(False, f"landing box {box} leaves the {w}x{h} image", source=src)
+        timings: dict[str, float] = {}
+        m = self._matches(lg, rg, box, disparity_prior=disparity_prior, timings=timings)
+        return distance_from_matches(
+            m,
+            rig=rig,
+            box=box,
+            attitude=attitude,
+            timings=timings,
+            source=src,
+            rng=np.random.default_rng(self.seed),
+            iterations=self.ransac_iterations,
+            threshold_px=self.ransac_threshold_px,
+            min_inliers=self.min_inliers,
+        )

@@ -12,21 +12,15 @@ import time
 import cv2
 import numpy as np
 
-from mlauvv.errors import ConfigError, InputError
-from mlauvv.framework.core.base import Algorithm
-from mlauvv.framework.core.stereo_geometry import StereoRig
-from mlauvv.plugins.landing.stereo import (
-    Box,
-    StereoEstimate,
-    StereoMatches,
-    check_box,
-    check_pair,
-    distance_from_matches,
-)
+from mlauvv.errors import ConfigError
+from mlauvv.plugins.landing.distance import StereoDistanceBase
+from mlauvv.plugins.landing.stereo import Box, StereoMatches, check_pair
 
 
-class SgbmStereo(Algorithm):
+class SgbmStereo(StereoDistanceBase):
     """cv2.StereoSGBM disparities in the box -> RANSAC plane -> Ed (baseline for ZNCC)."""
+
+    label = "sgbm"
 
     def __init__(
         self,
@@ -61,10 +55,7 @@ class SgbmStereo(Algorithm):
         if disparity_prior is None:
             span = max(self.num_disparities, self.bootstrap_max_disparity - self.min_disparity)
             return int(self.min_disparity), 16 * max(1, math.ceil(span / 16))
-        if not math.isfinite(disparity_prior):
-            raise InputError(
-                f"landing 'sgbm': disparity prior must be finite, got {disparity_prior!r}"
-            )
+        self._check_prior(disparity_prior)
         n = 16 * max(1, math.ceil(self.num_disparities / 16))
         return round(disparity_prior - n / 2), n
 
@@ -102,26 +93,8 @@ class SgbmStereo(Algorithm):
         d[disp < lo * 16] = np.nan  # SGBM marks failures with minDisparity - 1
         return d[y - r0 : y - r0 + h, x - c0 : x - c0 + w]
 
-    def estimate(
-        self,
-        left: np.ndarray,
-        right: np.ndarray,
-        *,
-        rig: StereoRig,
-        box: Box | None = None,
-        attitude: tuple[float, float, float] = (0.0, 0.0, 0.0),
-        disparity_prior: float | None = None,
-    ) -> StereoEstimate:
-        """Distance to ``box`` like ZNCC's ``estimate`` (same inputs, same invalid reasons)."""
+    def _matches(self, lg, rg, box, *, disparity_prior, timings):
         t0 = time.perf_counter()
-        lg, rg = check_pair(left, right)
-        hh, ww = lg.shape
-        box, inside = check_box((0, 0, ww, hh) if box is None else box, lg.shape)
-        src = f"landing {self.name or 'sgbm'}"
-        if not inside:
-            return StereoEstimate(
-                False, f"landing box {box} leaves the {ww}x{hh} image", source=src
-            )
         d = self.disparity_map(lg, rg, box, disparity_prior=disparity_prior)
         step = max(1, int(self.sample_step))
         sub = d[::step, ::step]
@@ -132,17 +105,7 @@ class SgbmStereo(Algorithm):
         patch = lg[box[1] : box[1] + box[3], box[0] : box[0] + box[2]]
         textured = int((cv2.Laplacian(patch, cv2.CV_16S)[::step, ::step] != 0).sum())
         pos = vals >= 0.5  # as ZNCC: within precision of zero is infinity
-        m = StereoMatches(uv[pos], vals[pos], np.ones(int(pos.sum())), textured, int((~pos).sum()))
-        timings = {"matching": (time.perf_counter() - t0) * 1e3}
-        return distance_from_matches(
-            m,
-            rig=rig,
-            box=box,
-            attitude=attitude,
-            timings=timings,
-            source=src,
-            rng=np.random.default_rng(self.seed),
-            iterations=self.ransac_iterations,
-            threshold_px=self.ransac_threshold_px,
-            min_inliers=self.min_inliers,
+        timings["matching"] = (time.perf_counter() - t0) * 1e3
+        return StereoMatches(
+            uv[pos], vals[pos], np.ones(int(pos.sum())), textured, int((~pos).sum())
         )

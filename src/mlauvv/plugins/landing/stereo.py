@@ -16,17 +16,15 @@ correlated with all its candidates in one ``einsum``; there is no per-pixel Pyth
 
 from __future__ import annotations
 
-import math
 import time
 
 import cv2
 import numpy as np
 
-from mlauvv.errors import ConfigError, InputError
-from mlauvv.framework.core.base import Algorithm
-from mlauvv.framework.core.stereo_geometry import StereoRig
+from mlauvv.errors import ConfigError
 from mlauvv.plugins.landing.distance import (
     Box,
+    StereoDistanceBase,
     StereoEstimate,
     StereoMatches,
     check_box,
@@ -108,8 +106,10 @@ def _zncc_scores(
     return score.astype(np.float32)
 
 
-class ZnccStereo(Algorithm):
+class ZnccStereo(StereoDistanceBase):
     """FAST + ZNCC epipolar matching, sub-pixel, left-right check, RANSAC plane, Ed = mean Z."""
+
+    label = "zncc"
 
     def __init__(
         self,
@@ -165,10 +165,7 @@ class ZnccStereo(Algorithm):
         if disparity_prior is None:
             lo = int(self.min_disparity)
         else:
-            if not math.isfinite(disparity_prior):
-                raise InputError(
-                    f"landing 'zncc': disparity prior must be finite, got {disparity_prior!r}"
-                )
+            self._check_prior(disparity_prior)
             lo = round(disparity_prior - self.num_disparities / 2)
         return lo, lo + self.num_disparities - 1
 
@@ -284,41 +281,5 @@ class ZnccStereo(Algorithm):
             timings["preprocess"] = (t1 - t0) * 1e3
             timings["matching"] = (time.perf_counter() - t1) * 1e3
 
-    def estimate(
-        self,
-        left: np.ndarray,
-        right: np.ndarray,
-        *,
-        rig: StereoRig,
-        box: Box | None = None,
-        attitude: tuple[float, float, float] = (0.0, 0.0, 0.0),
-        disparity_prior: float | None = None,
-    ) -> StereoEstimate:
-        """Distance to ``box`` (default: the whole image) from a rectified pair.
-
-        ``left``/``right`` uint8 (H, W) or BGR of one size; ``attitude`` (roll, pitch, yaw) deg
-        of the left camera (from the IMU). A box leaving the image, no texture, no positive
-        disparity or too few plane inliers give an invalid estimate with the reason.
-        """
-        lg, rg = check_pair(left, right)
-        h, w = lg.shape
-        if box is None:
-            box = (0, 0, w, h)
-        box, inside = check_box(box, lg.shape)
-        src = f"landing {self.name or 'zncc'}"
-        if not inside:
-            return StereoEstimate(False, f"landing box {box} leaves the {w}x{h} image", source=src)
-        timings: dict[str, float] = {}
-        m = self.match(lg, rg, box, disparity_prior=disparity_prior, timings=timings)
-        return distance_from_matches(
-            m,
-            rig=rig,
-            box=box,
-            attitude=attitude,
-            timings=timings,
-            source=src,
-            rng=np.random.default_rng(self.seed),
-            iterations=self.ransac_iterations,
-            threshold_px=self.ransac_threshold_px,
-            min_inliers=self.min_inliers,
-        )
+    def _matches(self, lg, rg, box, *, disparity_prior, timings):
+        return self.match(lg, rg, box, disparity_prior=disparity_prior, timings=timings)
