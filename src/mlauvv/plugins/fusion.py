@@ -22,13 +22,13 @@ position-only state keeps the likelihood of a position fix well posed.
 
 from __future__ import annotations
 
-import inspect
 import math
 from typing import Any
 
 import numpy as np
 
 from mlauvv.errors import ConfigError, InputError
+from mlauvv.framework.core.base import derived_signature
 from mlauvv.framework.core.hookspecs import hookimpl
 from mlauvv.framework.core.qgaussian import check_q, logpdf_2d, support_halfwidth
 from mlauvv.framework.core.resampling import effective_sample_size, get_resampler
@@ -237,9 +237,9 @@ class GaussianPF(NextPF):
         super().__init__(q=1.0, **params)
 
     # get_params, the registry's checks and help text read NextPF's signature without q.
-    __init__.__signature__ = (  # type: ignore[attr-defined]
-        lambda sig: sig.replace(parameters=[p for n, p in sig.parameters.items() if n != "q"])
-    )(inspect.signature(NextPF.__init__))
+    __init__.__signature__ = derived_signature(  # type: ignore[attr-defined]
+        NextPF.__init__, without=("q",)
+    )
 
 
 class KalmanFuser(FuserBase):

@@ -25,6 +25,7 @@ invalid measurement with the reason.
 
 from __future__ import annotations
 
+import inspect
 import math
 import time
 from collections.abc import Callable
@@ -35,7 +36,7 @@ import cv2
 import numpy as np
 
 from mlauvv.errors import ConfigError, InputError, UnknownPluginError
-from mlauvv.framework.core.base import Algorithm
+from mlauvv.framework.core.base import Algorithm, derived_signature
 from mlauvv.framework.core.geometry import image_to_ground
 from mlauvv.framework.core.hookspecs import hookimpl
 from mlauvv.framework.core.keypoints import keypoint_array, matched_points, ransac_similarity
@@ -403,34 +404,16 @@ class SiftVO(OrbVO):
 
     norm = cv2.NORM_L2
 
-    def __init__(
-        self,
-        *,
-        model: str = "affine",
-        n_features: int | None = None,
-        contrast_threshold: float = 0.01,
-        ratio: float = 0.8,
-        ransac_px: float = 3.0,
-        min_inliers: int = 12,
-        max_side: int = 1024,
-        min_contrast: float = 2.0,
-        sigma_floor_px: float = 1.0,
-        scale_sigma: float = 0.05,
-        max_scale_change: float = 1.5,
-    ) -> None:
-        super().__init__(
-            model=model,
-            n_features=n_features,
-            ratio=ratio,
-            ransac_px=ransac_px,
-            min_inliers=min_inliers,
-            max_side=max_side,
-            min_contrast=min_contrast,
-            sigma_floor_px=sigma_floor_px,
-            scale_sigma=scale_sigma,
-            max_scale_change=max_scale_change,
-        )
+    def __init__(self, *, contrast_threshold: float = 0.01, **params: Any) -> None:
+        super().__init__(**params)  # ORB's parameters, listed once by OrbVO
         self.contrast_threshold = contrast_threshold
+
+    __init__.__signature__ = derived_signature(  # type: ignore[attr-defined]
+        OrbVO.__init__,
+        add=(inspect.Parameter("contrast_threshold", inspect.Parameter.KEYWORD_ONLY,
+                               default=0.01, annotation="float"),),
+        after="n_features",
+    )  # fmt: skip
 
     def _detector(self, n_features: int):
         if not self.contrast_threshold > 0:

@@ -43,3 +43,19 @@ class Algorithm:
     def __repr__(self) -> str:
         args = ", ".join(f"{k}={v!r}" for k, v in self.get_params().items())
         return f"{type(self).__name__}({args})"
+
+
+def derived_signature(
+    init: Any,
+    *,
+    without: tuple[str, ...] = (),
+    add: tuple[inspect.Parameter, ...] = (),
+    after: str | None = None,
+) -> inspect.Signature:
+    """The signature of a base class's ``__init__`` less ``without`` plus ``add`` (after
+    parameter ``after``), for a subclass whose ``__init__(self, **params)`` forwards to it: its
+    parameters are then listed once, by the base, and ``get_params`` still sees each one."""
+    sig = inspect.signature(init)
+    params = [p for n, p in sig.parameters.items() if n not in without]
+    at = len(params) if after is None else [p.name for p in params].index(after) + 1
+    return sig.replace(parameters=[*params[:at], *add, *params[at:]])

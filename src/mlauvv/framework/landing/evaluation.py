@@ -20,17 +20,9 @@ import numpy as np
 
 from mlauvv.datasets.synthetic_stereo import StereoDescent, target_box_in_view
 from mlauvv.framework.core.stereo_geometry import attitude_matrix
+from mlauvv.plugins.landing.distance import iou as iou  # re-exported
 from mlauvv.plugins.landing.stereo import Box
 from mlauvv.plugins.landing.tracker import KnnTracker, TrackResult, inside_boxes
-
-
-def iou(a: Box, b: Box) -> float:
-    """Intersection over union of two boxes (x, y, w, h)."""
-    x0, y0 = max(a[0], b[0]), max(a[1], b[1])
-    x1, y1 = min(a[0] + a[2], b[0] + b[2]), min(a[1] + a[3], b[1] + b[3])
-    inter = max(0, x1 - x0) * max(0, y1 - y0)
-    union = a[2] * a[3] + b[2] * b[3] - inter
-    return inter / union if union > 0 else 0.0
 
 
 @dataclass

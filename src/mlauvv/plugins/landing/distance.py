@@ -42,6 +42,15 @@ def check_pair(left: np.ndarray, right: np.ndarray) -> tuple[np.ndarray, np.ndar
     return lg, rg
 
 
+def iou(a: Box, b: Box) -> float:
+    """Intersection over union of two boxes (x, y, w, h)."""
+    x0, y0 = max(a[0], b[0]), max(a[1], b[1])
+    x1, y1 = min(a[0] + a[2], b[0] + b[2]), min(a[1] + a[3], b[1] + b[3])
+    inter = max(0, x1 - x0) * max(0, y1 - y0)
+    union = a[2] * a[3] + b[2] * b[3] - inter
+    return inter / union if union > 0 else 0.0
+
+
 def check_box(box, shape: tuple[int, int]) -> tuple[Box, bool]:
     """``(box as ints, inside)``; :class:`InputError` for a malformed or empty box."""
     try:

@@ -17,6 +17,7 @@ import numpy as np
 from mlauvv.errors import ConfigError
 from mlauvv.framework.core.base import Algorithm
 from mlauvv.framework.core.stereo_geometry import StereoRig, attitude_matrix
+from mlauvv.plugins.landing.distance import iou
 from mlauvv.plugins.landing.plane import plane_residual_m, plane_slope_deg, ransac_plane
 from mlauvv.plugins.landing.stereo import Box, ZnccStereo, check_pair
 
@@ -33,14 +34,6 @@ class SafeArea:
     match_fraction: float
     n_points: int
     depth_m: float
-
-
-def _iou(a: Box, b: Box) -> float:
-    x0, y0 = max(a[0], b[0]), max(a[1], b[1])
-    x1, y1 = min(a[0] + a[2], b[0] + b[2]), min(a[1] + a[3], b[1] + b[3])
-    inter = max(0, x1 - x0) * max(0, y1 - y0)
-    union = a[2] * a[3] + b[2] * b[3] - inter
-    return inter / union if union > 0 else 0.0
 
 
 class SafeAreaDetector(Algorithm):
@@ -122,7 +115,7 @@ class SafeAreaDetector(Algorithm):
         found.sort(key=lambda c: -c.score)
         kept: list[SafeArea] = []
         for c in found:
-            if all(_iou(c.box, k.box) < 0.25 for k in kept):
+            if all(iou(c.box, k.box) < 0.25 for k in kept):
                 kept.append(c)
             if len(kept) >= self.max_candidates:
                 break
