@@ -32,11 +32,12 @@ def test_header_size_without_decoding(jpeg, tmp_path):
     assert image_size(png) == (9, 7)
 
 
+@pytest.mark.parametrize("suffix", [".jpg", ".png", ".webp", ".tif"])
 @pytest.mark.parametrize("orientation", [1, 3, 6, 8])
-def test_header_size_honours_the_exif_orientation_as_decoding_does(tmp_path, orientation):
+def test_header_size_honours_the_exif_orientation_as_decoding_does(tmp_path, orientation, suffix):
     from PIL import Image
 
-    p = tmp_path / f"rot{orientation}.jpg"
+    p = tmp_path / f"rot{orientation}{suffix}"
     exif = Image.Exif()
     exif[274] = orientation  # Orientation: 6 and 8 are stored on their side
     pixels = (np.random.default_rng(1).random((60, 80, 3)) * 255).astype(np.uint8)
@@ -44,6 +45,14 @@ def test_header_size_honours_the_exif_orientation_as_decoding_does(tmp_path, ori
     h, w = read_image(p).shape[:2]
     assert image_size(p) == (w, h)
     assert (w, h) == ((60, 80) if orientation in (6, 8) else (80, 60))
+
+
+def test_a_truncated_png_still_has_its_header_size(tmp_path):
+    p = tmp_path / "cut.png"
+    noise = (np.random.default_rng(2).random((70, 90)) * 255).astype(np.uint8)
+    cv2.imwrite(str(p), noise)
+    p.write_bytes(p.read_bytes()[: p.stat().st_size // 2])  # the header survives, pixels do not
+    assert image_size(p) == (90, 70)
 
 
 def test_a_tiff_size_from_its_header(tmp_path):
