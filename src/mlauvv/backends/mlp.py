@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -171,7 +172,7 @@ def train_edge_mlp(
     b1 = rng.uniform(-lim1, lim1, hidden)
     w2 = rng.uniform(-lim2, lim2, hidden)
     b2 = 0.0
-    vel = [np.zeros_like(w1), np.zeros_like(b1), np.zeros_like(w2), 0.0]
+    vel: list[Any] = [np.zeros_like(w1), np.zeros_like(b1), np.zeros_like(w2), 0.0]
     epoch = 0
     for epoch in range(1, max_epochs + 1):
         h = act(x @ w1 + b1)
@@ -180,7 +181,7 @@ def train_edge_mlp(
         # Back-propagation of 0.5 * mean(err^2); the output delta uses tanh' = 1 - y^2.
         d_out = err * (1.0 - y * y) / n
         d_hid = np.outer(d_out, w2) * dact(h)
-        grads = [x.T @ d_hid, d_hid.sum(axis=0), h.T @ d_out, float(d_out.sum())]
+        grads: list[Any] = [x.T @ d_hid, d_hid.sum(axis=0), h.T @ d_out, float(d_out.sum())]
         vel = [momentum * v - learning_rate * g for v, g in zip(vel, grads, strict=True)]
         w1, b1, w2, b2 = w1 + vel[0], b1 + vel[1], w2 + vel[2], b2 + vel[3]
         if epoch % 10 == 0 or epoch == max_epochs:

@@ -149,7 +149,12 @@ class MotionStereoSequence:
         self.pairs = []
         for p0, p1 in itertools.pairwise(poses):
             where = f"{csvs[0].name}: {p0.file} -> {p1.file}"
-            if None in (p0.easting, p0.northing, p1.easting, p1.northing):
+            if (
+                p0.easting is None
+                or p0.northing is None
+                or p1.easting is None
+                or p1.northing is None
+            ):
                 self.skipped.append((where, "no UTM position"))
                 continue
             base = math.hypot(p1.easting - p0.easting, p1.northing - p0.northing)

@@ -207,8 +207,8 @@ def render_view(
     z_lo = np.zeros(rx.shape, np.float32)
     hit = np.zeros(rx.shape, bool)
     # March down in levels: the first level at which the terrain is above the ray brackets it.
-    for z in np.arange(top, -level_step, -level_step, dtype=np.float32):
-        z = max(float(z), 0.0)
+    for z32 in np.arange(top, -level_step, -level_step, dtype=np.float32):
+        z = max(float(z32), 0.0)
         col, row = scene.grid(centre[0] + (cz - z) * rx, centre[1] + (cz - z) * ry)
         new = (~hit) & (sample_grid(scene.height, col, row) >= z)
         z_lo[new] = z

@@ -130,7 +130,7 @@ def render_pair(
         right=right,
         camera=camera,
         baseline=float(baseline),
-        attitude=tuple(float(a) for a in attitude),
+        attitude=(float(attitude[0]), float(attitude[1]), float(attitude[2])),
         centre=centre,
         altitude=float(centre[2]),
         depth=depth,
@@ -195,7 +195,7 @@ class StereoDescent(Sequence[StereoFrame]):
     def __len__(self) -> int:
         return self.n_frames
 
-    def __getitem__(self, i):  # type: ignore[override]
+    def __getitem__(self, i):
         if isinstance(i, slice):
             return [self[k] for k in range(*i.indices(len(self)))]
         if not -len(self) <= i < len(self):

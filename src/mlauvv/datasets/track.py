@@ -31,7 +31,7 @@ def wrap180(deg: np.ndarray | float) -> np.ndarray:
     return (np.asarray(deg, dtype=float) + 180.0) % 360.0 - 180.0
 
 
-def circular_median(deg: Sequence[float]) -> float:
+def circular_median(deg: Sequence[float] | np.ndarray) -> float:
     """A robust central angle: median of the deviations from the circular mean, in [0, 360)."""
     a = np.radians(np.asarray(deg, dtype=float))
     mean = math.atan2(float(np.sin(a).sum()), float(np.cos(a).sum()))

@@ -180,6 +180,16 @@ class FeatureVO(Algorithm):
     more than this factor is refused as a false match).
     """
 
+    # The common parameters, stored by each subclass's __init__.
+    model: str
+    ransac_px: float
+    min_inliers: int
+    max_side: int
+    min_contrast: float
+    sigma_floor_px: float
+    scale_sigma: float
+    max_scale_change: float
+
     def _check_common(self) -> None:
         if self.model not in MOTION_MODELS:
             raise UnknownPluginError("vo motion model", str(self.model), sorted(MOTION_MODELS))
@@ -199,7 +209,7 @@ class FeatureVO(Algorithm):
             )
 
     def _correspondences(
-        self, g0: np.ndarray, g1: np.ndarray
+        self, g0: np.ndarray, g1: np.ndarray, rot_hint_deg: float | None = None
     ) -> tuple[np.ndarray, np.ndarray, dict]:
         raise NotImplementedError
 
@@ -317,6 +327,9 @@ def _sharpness(g: np.ndarray) -> float:
 
 
 class _DescriptorVO(FeatureVO):
+    n_features: int | None
+    ratio: float
+
     def _detector(self, n_features: int):
         raise NotImplementedError
 

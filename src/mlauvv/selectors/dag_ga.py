@@ -18,7 +18,7 @@ score never decreases between generations. All randomness comes from the injecte
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import networkx as nx
@@ -105,7 +105,7 @@ def crossover(A: np.ndarray, B: np.ndarray, rng: np.random.Generator) -> np.ndar
     rank = np.empty(A.shape[0], dtype=np.int64)
     rank[order] = np.arange(A.shape[0])
     C = np.zeros_like(A)
-    take_b = rng.random(A.shape[0]) < 0.5
+    take_b = np.asarray(rng.random(A.shape[0]) < 0.5)
     for v in range(A.shape[0]):
         parents = np.flatnonzero(B[:, v] if take_b[v] else A[:, v])
         C[parents[rank[parents] < rank[v]], v] = True
@@ -175,7 +175,7 @@ class DagGA:
         idx = self.rng.choice(len(pop), size=min(self.tournament, len(pop)), replace=False)
         return pop[int(idx[np.argmax(fit[idx])])]
 
-    def run(self, seeds: list[np.ndarray] = ()) -> GAResult:
+    def run(self, seeds: Sequence[np.ndarray] = ()) -> GAResult:
         pop = [s.astype(bool).copy() for s in seeds if is_acyclic(s)][: self.population]
         while len(pop) < self.population:
             pop.append(random_dag(self.m, self.max_indegree, self.rng))

@@ -47,7 +47,8 @@ def split_convex(poly: np.ndarray, point: np.ndarray, normal: np.ndarray) -> lis
     Returns the two pieces (each a convex polygon), or ``[poly]`` when the line misses it.
     """
     side = (poly - point) @ normal
-    pos, neg = [], []
+    pos: list[np.ndarray] = []
+    neg: list[np.ndarray] = []
     k = len(poly)
     for i in range(k):
         p0, p1 = poly[i], poly[(i + 1) % k]

@@ -69,7 +69,7 @@ def straight(start: tuple[float, float], heading_deg: float, length: float) -> T
     """One straight leg of ``length`` metres from ``start`` towards ``heading_deg``."""
     h = math.radians(heading_deg)
     end = (start[0] + length * math.sin(h), start[1] + length * math.cos(h))
-    return Trajectory((tuple(start), end))
+    return Trajectory(((float(start[0]), float(start[1])), end))
 
 
 def lawnmower(

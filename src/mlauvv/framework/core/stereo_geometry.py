@@ -42,7 +42,7 @@ def attitude_matrix(
 
 
 def pixel_rays(
-    u: np.ndarray, v: np.ndarray, fx: float, fy: float, cx: float, cy: float
+    u: np.ndarray | float, v: np.ndarray | float, fx: float, fy: float, cx: float, cy: float
 ) -> np.ndarray:
     """Camera-frame rays ``(..., 3)`` with z = 1 through pixel centres ``(u, v)``."""
     u = np.asarray(u, dtype=float)

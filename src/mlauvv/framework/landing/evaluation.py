@@ -66,7 +66,7 @@ def _patterns(rng, truth: Box, shape, n_pos: int, n_neg: int, jitter: float):
     cx = x + w / 2 + rng.uniform(-jitter, jitter, n_pos) * w
     cy = y + h / 2 + rng.uniform(-jitter, jitter, n_pos) * h
     pos = np.column_stack([np.rint(cx - pw / 2), np.rint(cy - ph / 2), pw, ph]).astype(int)
-    neg = []
+    neg: list[tuple[int, int, int, int]] = []
     for _ in range(50 * n_neg):
         if len(neg) == n_neg or ww <= w or hh <= h:
             break

@@ -112,7 +112,8 @@ class StereoEstimate:
         return Measurement(
             position=np.array(self.offset_m, dtype=float),
             covariance=None,
-            confidence=float(self.n_inliers) / max(1, self.matches.n_keypoints),
+            confidence=float(self.n_inliers)
+            / max(1, self.matches.n_keypoints if self.matches is not None else 0),
             valid=True,
             reason="",
             source=self.source,

@@ -202,7 +202,7 @@ class KnnTracker(Algorithm):
         g = self._grid()
         self.neurons_ = KnnNeurons(self.n_neurons, self.vector_bytes, self.norm)
         self._box = box
-        self._last_full = None
+        self._last_full: Box | None = None
         self._learn_around(BoxFeatures(gray, g), box)
         return TrackResult(box, True, 0, self.threshold_units(), learned=True)
 
@@ -300,8 +300,9 @@ class KnnTracker(Algorithm):
             scales = np.asarray(self.scales if step_div == 8 else (0.98, 1.0, 1.02), float)
             nw = np.maximum(2, np.rint(w * scales)).astype(int)
             nh = np.maximum(2, np.rint(h * scales)).astype(int)
-            ox, oy, si = np.meshgrid(offs, offs, np.arange(len(scales)), indexing="ij")
-            ox, oy, si = ox.ravel(), oy.ravel(), si.ravel()
+            ox, oy, si = (
+                g.ravel() for g in np.meshgrid(offs, offs, np.arange(len(scales)), indexing="ij")
+            )
             cands = np.column_stack(
                 [x + ox + (w - nw[si]) // 2, y + oy + (h - nh[si]) // 2, nw[si], nh[si]]
             )
