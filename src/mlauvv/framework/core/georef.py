@@ -298,6 +298,7 @@ def _geotiff_transform(tags: dict, geokeys: dict | None, p: Path):
         rt = geokeys.get("GTRasterTypeGeoKey")
         is_point = getattr(rt, "value", rt) == 2
     half = 0.0 if is_point else 0.5
+
     def numbers(name: str, n: int) -> np.ndarray:
         try:
             v = np.asarray(tags[name], dtype=float).reshape(-1)
@@ -305,8 +306,7 @@ def _geotiff_transform(tags: dict, geokeys: dict | None, p: Path):
             v = np.zeros(0)
         if v.size < n or not np.isfinite(v[:n]).all():
             raise GeoreferenceError(
-                f"GeoTIFF {p}: {name} must hold {n} finite numbers, has {v.size}: "
-                f"{v[:8].tolist()}",
+                f"GeoTIFF {p}: {name} must hold {n} finite numbers, has {v.size}: {v[:8].tolist()}",
                 path=p,
             )
         return v
