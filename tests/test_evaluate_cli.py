@@ -37,7 +37,9 @@ def evaluate(capsys, *args: str) -> tuple[int, str, str]:
 
 def run_table(capsys, folder, tmp_path, *options: str) -> PerformanceTable:
     out = tmp_path / "table.csv"
-    code, _, err = evaluate(capsys, folder, "-p", ",".join(PIPES), "--out", out, "--force", *options)
+    code, _, err = evaluate(
+        capsys, folder, "-p", ",".join(PIPES), "--out", out, "--force", *options
+    )
     assert code == 0, err
     return PerformanceTable.load_csv(out)
 

@@ -114,8 +114,10 @@ def land_command(
         else:
             _report(run, table, quiet, out)
         if run.interrupted:
-            kept = f"log {run.out} ({len(run.rows)} complete frames, readable)" if out else (
-                "nothing (no --out)"
+            kept = (
+                f"log {run.out} ({len(run.rows)} complete frames, readable)"
+                if out
+                else ("nothing (no --out)")
             )
             raise safeio.Interrupted(
                 run.interrupted, f"stopped after {len(run.rows)} frames; kept {kept}"

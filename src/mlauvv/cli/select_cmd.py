@@ -31,6 +31,7 @@ def _flight_inputs(flight: str | None) -> list[Path]:
 
     return flight_files(parse_flight_source(flight).open())
 
+
 TABLE_OPT = typer.Option(..., "--table", help="Performance table CSV (from 'mlauvv evaluate').")
 FEAT_TABLE_OPT = typer.Option(
     None, "--features-table", help="Feature table CSV for the table's frames."

@@ -175,9 +175,7 @@ def read_run(path: str | Path) -> RunData:
             if found_topic is None:
                 pending.append(rec)
             elif found_topic in by_topic:
-                by_topic[found_topic].append(
-                    checks.message(p, found_topic, rec.data, rec.log_time)
-                )
+                by_topic[found_topic].append(checks.message(p, found_topic, rec.data, rec.log_time))
 
     complete, error = _scan(p, handle)
     for rec in pending:
@@ -213,7 +211,9 @@ def read_run(path: str | Path) -> RunData:
     missing = _missing(run, md)
     if not complete or missing:
         run.truncated = True
-        what = "incomplete run" if complete else f"truncated or damaged MCAP ({error or 'no footer'})"
+        what = (
+            "incomplete run" if complete else f"truncated or damaged MCAP ({error or 'no footer'})"
+        )
         gap = f"; frames missing or incomplete: {missing}" if missing else ""
         warnings.warn(
             f"{p}: {what}{gap}; recovered {len(run)} complete frames",
@@ -285,9 +285,9 @@ def _fill(run: RunData, seqs, fr, fus, fix, vo, dec, fault_msgs) -> None:
     nan2 = [None, None]
     run.truth = np.array([_unvec(fr[i]["truth"] or nan2) for i in seqs]).reshape(n, 2)
     run.estimate = np.array([_unvec(fus[i]["mean"]) for i in seqs]).reshape(n, 2)
-    run.covariance = np.array(
-        [_unmat(fus[i]["covariance"] or [nan2, nan2]) for i in seqs]
-    ).reshape(n, 2, 2)
+    run.covariance = np.array([_unmat(fus[i]["covariance"] or [nan2, nan2]) for i in seqs]).reshape(
+        n, 2, 2
+    )
     run.prediction = np.array(
         [_unvec(fus[i].get("prediction") or fus[i]["mean"]) for i in seqs]
     ).reshape(n, 2)
