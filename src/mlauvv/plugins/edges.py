@@ -1,7 +1,9 @@
 """Classical edge extractors.
 
 Role: ``extract(image) -> edges``; input ``(H, W)`` uint8 gray, output ``(H, W)`` uint8 binary
-edge map with values in {0, 1}.
+edge map with values in {0, 1}. An extractor whose class says ``output_kind = "gray"`` returns
+the ``(H, W)`` uint8 gray image instead (``none``: the identity stage, for matchers that work on
+gray images such as ``gradorient`` or ``sift``, in specs like ``gauss+none+gradorient``).
 """
 
 from __future__ import annotations
@@ -13,6 +15,18 @@ from mlauvv.errors import ConfigError
 from mlauvv.framework.core.base import Algorithm
 from mlauvv.framework.core.hookspecs import hookimpl
 from mlauvv.framework.core.types import as_gray
+
+
+class NoEdges(Algorithm):
+    """No edge extraction: the (filtered) gray image itself goes to the matcher."""
+
+    output_kind = "gray"
+
+    def __init__(self) -> None:
+        pass
+
+    def extract(self, image: np.ndarray) -> np.ndarray:
+        return as_gray(image, name="edges 'none' input")
 
 
 class SobelEdges(Algorithm):
@@ -81,5 +95,6 @@ class CannyEdges(Algorithm):
 
 @hookimpl
 def mlauvv_register(registrar) -> None:
+    registrar.add("edges", "none", NoEdges, "identity: the gray image, for gray-input matchers")
     registrar.add("edges", "sobel", SobelEdges, "Sobel gradient magnitude, thresholded")
     registrar.add("edges", "canny", CannyEdges, "Canny with median-based hysteresis thresholds")

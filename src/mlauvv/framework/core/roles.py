@@ -61,6 +61,9 @@ class MatchResult:
     valid: bool = True
     reason: str = ""
     extras: dict[str, Any] = field(default_factory=dict)
+    covariance: np.ndarray | None = None
+    """2x2 covariance of ``position`` in search pixels squared, for matchers that model it
+    (the robust ones); None leaves it to :mod:`mlauvv.framework.evaluation.localize`."""
 
     @classmethod
     def invalid(cls, reason: str, *, runtime_ms: float = float("nan")) -> MatchResult:
@@ -189,14 +192,16 @@ class ImageFilter(Protocol):
 
 @runtime_checkable
 class EdgeExtractor(Protocol):
-    """``edges``: ``(H, W)`` uint8 gray -> ``(H, W)`` uint8 edge map in {0, 1}."""
+    """``edges``: ``(H, W)`` uint8 gray -> ``(H, W)`` uint8 edge map in {0, 1} (a class with
+    ``output_kind = "gray"`` returns the gray image instead, e.g. ``none``)."""
 
     def extract(self, image: np.ndarray) -> np.ndarray: ...
 
 
 @runtime_checkable
 class Matcher(Protocol):
-    """``matchers``: where a template lies in a search image (see ``plugins/matchers.py``)."""
+    """``matchers``: where a template lies in a search image (see ``plugins/matchers.py``;
+    gray-input ones declare ``input_kind = "gray"``, see ``plugins/robust_matchers.py``)."""
 
     def match(
         self, template: np.ndarray, search: np.ndarray, *, mask: np.ndarray | None = None

@@ -3,22 +3,35 @@
 Steps of :func:`locate` (``Pipeline.locate`` calls it):
 
 1. **Geometry**: the gray frame is rotated north-up and rescaled to the reference GSD with
-   :func:`mlauvv.framework.core.geometry.warp_north_up`, from the frame's heading and altitude
-   priors (both required). The corners a rotation leaves empty are filled with the mean of the
-   frame so that they add no strong edges, and edges within ``border_px`` of them are dropped.
+   :func:`mlauvv.framework.core.geometry.warp_north_up`, from a heading (``heading_deg``, else
+   the frame's own heading prior; none at all: unknown, searched over 360 deg) and the frame's
+   altitude prior (required). The corners a rotation leaves empty are filled with the mean of
+   the frame so that they add no strong edges, and edges within ``border_px`` of them are
+   dropped (gray-output pipelines keep the fill and pass the valid mask to the matcher).
 2. **Edges**: the pipeline's filter then edge extractor run on the warped frame, and once per
-   (pipeline, reference) on the whole reference (cached on the pipeline).
+   (pipeline, reference, pyramid level) on the whole reference (cached on the pipeline).
 3. **Search window**: a square of ``window_m`` metres of reference around the prior position,
    clipped to the reference; the whole reference when there is no prior.
 4. **Match -> position**: the matcher's best template position gives the reference pixel under
    the principal point (the point below a nadir camera), then map metres via the reference's
-   georeference.
-5. **Covariance** from the matcher's confidence (its peak-to-sidelobe ratio, PSR): isotropic with
+   georeference. Matchers that measure a similarity (``sift``, ``orb``) map the principal point
+   through it and so also give heading and scale.
+5. **Search** (:mod:`~mlauvv.framework.evaluation.fix_search`): with ``heading_sigma_deg > 0``
+   (or no heading) headings within about +-3 sigma, with ``scale_sigma > 0`` a few scales, are
+   tried coarse-to-fine; with no prior the whole reference is searched on a downsampled
+   pyramid level first, then refined in a small window. With a known heading, no sigma and a
+   prior, exactly one match is made (the paper pipelines' results are those of that one match).
+6. **Covariance**: from the matcher's own calibrated model where it has one (the robust
+   matchers), else from its confidence (PSR): isotropic with
    ``sigma = clip(sigma_scale_px / PSR, sigma_min_px, half window diagonal)`` reference pixels.
-   This is a heuristic to be calibrated against a ``PerformanceTable``: PSR 20 -> 1 px.
+
+The measurement's extras hold ``heading_deg`` (used or found, clockwise from north),
+``heading_sigma_deg`` (its 1-sigma: the search's, or ``heading_sigma_deg`` echoed when nothing
+was measured; ``heading_measured`` says which) and ``scale`` (found GSD relative to the
+altitude prior; 1.0 if not searched).
 
 Inputs that make a fix impossible give ``Measurement.invalid(reason)``; inputs that are the
-caller's mistake (a NaN prior, missing priors, a non-north-up reference) raise ``InputError``.
+caller's mistake (a NaN prior, no altitude, a non-north-up reference) raise ``InputError``.
 """
 
 from __future__ import annotations
@@ -41,6 +54,11 @@ if TYPE_CHECKING:
 DEFAULT_WINDOW_M = 200.0
 """Default side of the search window in metres (400 px of a 0.5 m/px reference)."""
 
+ROBUST_DEFAULT_PIPELINE = "gauss+none+gradorient"
+"""The pipeline a navigator should use by default on real imagery (another date, poor heading):
+the dense doubled-angle gradient-orientation matcher on Gaussian-smoothed gray. See
+``bench/bench_robust.py`` for the figures behind the choice."""
+
 
 @dataclass(frozen=True)
 class LocateParams:
@@ -51,11 +69,24 @@ class LocateParams:
     border_px: int = 3
     """Edges this close to the empty corners of a rotated frame are dropped (filter halo)."""
     use_mask: bool = False
-    """Pass the frame's valid-pixel mask to the matcher (exact, but masked NCC is ~4x slower)."""
+    """Pass the frame's valid-pixel mask to the matcher (exact, but masked NCC is ~4x slower);
+    matchers with ``uses_mask = True`` always get it."""
     min_confidence: float = 0.0
     """Matches with a lower confidence are returned invalid ("ambiguous match")."""
     min_shift_px: int = 3
     """The clipped window must let the template move this many positions along each axis."""
+    coarse_step_deg: float = 10.0
+    """Heading spacing of the coarse search grid."""
+    fine_step_deg: float = 1.0
+    """The heading refinement stops below this step."""
+    scale_step: float = 0.08
+    """Spacing of the coarse scale grid in log-scale (about 8 %)."""
+    max_scales: int = 5
+    min_coarse_px: int = 40
+    """A coarse pyramid level keeps the template's smaller side at least this many pixels."""
+    max_level: int = 3
+    relocalize_candidates: int = 3
+    """Coarse peaks refined at full resolution when the whole reference is searched."""
 
 
 def frame_priors(record: FrameRecord) -> tuple[float, float]:
@@ -66,12 +97,18 @@ def frame_priors(record: FrameRecord) -> tuple[float, float]:
             f"{who}: heading prior missing ({record.heading!r}); template matching needs it to "
             "turn the frame north-up"
         )
+    return float(record.heading), frame_gsd(record)
+
+
+def frame_gsd(record: FrameRecord) -> float:
+    """The frame's GSD from its altitude prior, or :class:`InputError` if it has none."""
     if not (math.isfinite(record.altitude) and record.altitude > 0):
         raise InputError(
-            f"{who}: altitude prior missing or not positive ({record.altitude!r}); template "
-            "matching needs it to scale the frame to the reference"
+            f"frame {record.index} ({record.name or 'unnamed'}): altitude prior missing or not "
+            f"positive ({record.altitude!r}); template matching needs it to scale the frame to "
+            "the reference"
         )
-    return float(record.heading), record.camera.gsd(record.altitude)
+    return record.camera.gsd(record.altitude)
 
 
 def _check_reference(reference: ReferenceMap) -> None:
@@ -83,6 +120,11 @@ def _check_reference(reference: ReferenceMap) -> None:
         )
 
 
+def gray_output(pipeline: Pipeline) -> bool:
+    """Does the pipeline's edge stage hand gray images (not binary edges) to the matcher?"""
+    return getattr(pipeline.edge, "output_kind", "binary") == "gray"
+
+
 def edge_map(
     pipeline: Pipeline, gray: np.ndarray, valid: np.ndarray | None, border: int
 ) -> np.ndarray:
@@ -90,13 +132,14 @@ def edge_map(
 
     ``valid`` is an optional bool ``(H, W)`` mask of pixels that hold data; the invalid ones are
     filled with the mean of the valid ones first, and edges within ``border`` pixels of them are
-    removed. Returns uint8 ``(H, W)`` in {0, 1}.
+    removed. Returns uint8 ``(H, W)`` in {0, 1} (gray for a gray-output edge stage, whose
+    filled pixels are kept: zeroing them would draw a false edge; the matcher gets the mask).
     """
     if valid is not None and not valid.all():
         gray = gray.copy()
         gray[~valid] = round(float(gray[valid].mean())) if valid.any() else 0
     edges = pipeline.edge.extract(pipeline.filter.apply(gray))
-    if valid is not None and not valid.all():
+    if valid is not None and not valid.all() and not gray_output(pipeline):
         keep = valid.astype(np.uint8)
         if border > 0:
             keep = cv2.erode(keep, np.ones((2 * border + 1, 2 * border + 1), np.uint8))
@@ -104,22 +147,50 @@ def edge_map(
     return edges
 
 
-def reference_edges(pipeline: Pipeline, reference: ReferenceMap, border: int = 3) -> np.ndarray:
-    """The pipeline's edge map of the whole reference, computed once and cached on the pipeline."""
-    return pipeline.cached_edges(
-        reference, lambda: edge_map(pipeline, reference.gray, reference.valid, border)
-    )
+def reference_level(reference: ReferenceMap, level: int) -> tuple[np.ndarray, np.ndarray | None]:
+    """Gray and valid mask of ``reference`` downsampled by ``2**level`` (area average).
+
+    Level-``k`` pixel ``(c, r)`` covers level-0 pixels ``f*c .. f*c + f - 1`` (``f = 2**k``):
+    the remainder rows/columns are cropped so that the mapping is exact.
+    """
+    gray, valid = reference.gray, reference.valid
+    if level == 0:
+        return gray, valid
+    f = 2**level
+    h, w = gray.shape[0] // f, gray.shape[1] // f
+    small = cv2.resize(gray[: h * f, : w * f], (w, h), interpolation=cv2.INTER_AREA)
+    if valid is not None:
+        v = valid[: h * f, : w * f].reshape(h, f, w, f).all(axis=(1, 3))
+        valid = v
+    return small, valid
+
+
+def reference_edges(
+    pipeline: Pipeline, reference: ReferenceMap, border: int = 3, level: int = 0
+) -> np.ndarray:
+    """The pipeline's edge map of the whole reference (at a pyramid level), cached on it."""
+
+    def build() -> np.ndarray:
+        gray, valid = reference_level(reference, level)
+        return edge_map(pipeline, gray, valid, border)
+
+    return pipeline.cached_edges(reference, build, tag=level)
 
 
 def warp_frame(
-    frame: Frame, target_gsd: float
+    frame: Frame, target_gsd: float, heading: float | None = None, scale: float = 1.0
 ) -> tuple[np.ndarray, np.ndarray, tuple[float, float]]:
     """North-up gray frame at ``target_gsd``, its valid mask, and where its principal point lands.
 
-    Returns ``(warped uint8 (h, w), valid bool (h, w), (x, y))`` with ``(x, y)`` the warped
-    pixel of the camera's principal point ``(cx, cy)``.
+    ``heading`` defaults to the frame's prior; ``scale`` multiplies the frame's GSD (an altitude
+    error). Returns ``(warped uint8 (h, w), valid bool (h, w), (x, y))`` with ``(x, y)`` the
+    warped pixel of the camera's principal point ``(cx, cy)``.
     """
-    heading, gsd = frame_priors(frame.record)
+    if heading is None:
+        heading, gsd = frame_priors(frame.record)
+    else:
+        gsd = frame_gsd(frame.record)
+    gsd = gsd * scale
     gray = frame.gray
     warped, valid = warp_north_up(gray, heading, gsd, target_gsd)
     m, _ = north_up_matrix(gray.shape[1], gray.shape[0], heading, gsd, target_gsd)
@@ -161,6 +232,21 @@ def _check_prior(prior: Any) -> tuple[float, float]:
     return float(arr[0]), float(arr[1])
 
 
+def _check_sigma(value: Any, name: str) -> float:
+    if not (isinstance(value, int | float) and math.isfinite(value) and value >= 0):
+        raise ConfigError(f"{name} must be a finite number >= 0, got {value!r}")
+    return float(value)
+
+
+def _heading_prior(frame: Frame, heading_deg: float | None) -> float | None:
+    if heading_deg is not None:
+        if not (isinstance(heading_deg, int | float) and math.isfinite(heading_deg)):
+            raise InputError(f"heading_deg must be a finite number or None, got {heading_deg!r}")
+        return float(heading_deg)
+    h = frame.record.heading
+    return float(h) if h is not None and math.isfinite(h) else None  # NaN hole: unknown
+
+
 def _covariance(confidence: float, gsd: float, side_px: int, p: LocateParams) -> np.ndarray:
     sigma_max = max(p.sigma_min_px, side_px / math.sqrt(2.0))
     sigma = sigma_max if confidence <= 0 else p.sigma_scale_px / confidence
@@ -175,41 +261,65 @@ def locate(
     prior: Any = None,
     *,
     window_m: float = DEFAULT_WINDOW_M,
+    heading_deg: float | None = None,
+    heading_sigma_deg: float = 0.0,
+    scale_sigma: float = 0.0,
     params: LocateParams | None = None,
 ) -> Measurement:
     """Absolute ``(easting, northing)`` fix of ``frame`` on ``reference`` (see module docstring).
 
     ``prior`` is ``(easting, northing)`` or None (search the whole reference). ``runtime_ms``
-    covers the per-frame work (warp, filter, edges, crop, match); building the cached
+    covers the per-frame work (warp, filter, edges, crop, match, search); building the cached
     reference edge map is reported once in ``extras["reference_edges_ms"]``.
     """
+    from mlauvv.framework.evaluation import fix_search
+
     p = params or LocateParams()
     source = pipeline.name
     t_ref = time.perf_counter()
     _check_reference(reference)
+    heading_sigma_deg = _check_sigma(heading_sigma_deg, "heading_sigma_deg")
+    scale_sigma = _check_sigma(scale_sigma, "scale_sigma")
+    heading = _heading_prior(frame, heading_deg)
+    frame_gsd(frame.record)  # the altitude prior is required whatever is searched
     cached = pipeline.has_cached_edges(reference)
-    ref_edges = reference_edges(pipeline, reference, p.border_px)
+    reference_edges(pipeline, reference, p.border_px)
     extras: dict[str, Any] = {}
     if not cached:
         extras["reference_edges_ms"] = (time.perf_counter() - t_ref) * 1e3
 
     t0 = time.perf_counter()
-    x0, y0, x1, y1, side = search_window(reference, prior, window_m)
-    warped, valid, (px, py) = warp_frame(frame, reference.gsd)
+    box = search_window(reference, prior, window_m)
+    x0, y0, x1, y1, side = box
+    extras["window"] = (x0, y0, x1, y1)
+
+    def invalid(reason: str, **kw: Any) -> Measurement:
+        return Measurement.invalid(
+            reason, source=source, runtime_ms=(time.perf_counter() - t0) * 1e3, extras=extras,
+            **kw,
+        )  # fmt: skip
+
+    if _is_flat(pipeline, reference):
+        name = f"reference {reference.source}" if reference.source else "the reference"
+        return invalid(f"{name} has no texture (a constant image): nothing to match")
+    search = fix_search.SearchPlan.make(
+        pipeline, frame, reference, prior, heading, heading_sigma_deg, scale_sigma, p
+    )
+    # The footprint checks use the template at the prior heading (0 when unknown), level 0.
+    warped, valid, (px, py) = warp_frame(frame, reference.gsd, search.heading0)
     t_warp = time.perf_counter()
     tmpl = edge_map(pipeline, warped, valid, p.border_px)
     t_edge = time.perf_counter()
     th, tw = tmpl.shape
-    extras.update(
-        window=(x0, y0, x1, y1), warp_ms=(t_warp - t0) * 1e3, edge_ms=(t_edge - t_warp) * 1e3
-    )
-
-    def invalid(reason: str) -> Measurement:
-        return Measurement.invalid(
-            reason, source=source, runtime_ms=(time.perf_counter() - t0) * 1e3, extras=extras
-        )
-
+    extras.update(warp_ms=(t_warp - t0) * 1e3, edge_ms=(t_edge - t_warp) * 1e3)
     room = p.min_shift_px - 1  # the template must be able to move to find a peak
+    rh, rw = reference.shape
+    if th + room > rh or tw + room > rw:
+        return invalid(
+            f"frame footprint {tw}x{th} px at the reference GSD is larger than the whole "
+            f"reference ({rw}x{rh} px, less {room} px to move): fly lower or use a larger "
+            "reference"
+        )
     if prior is not None and (th + room > side or tw + room > side):
         return invalid(
             f"frame footprint {tw}x{th} px at the reference GSD is larger than the "
@@ -222,25 +332,45 @@ def locate(
             f"too little {what} the reference: {left}, the frame needs {tw}x{th} px "
             f"plus {room} px to move"
         )
-    result = pipeline.matcher.match(
-        tmpl, ref_edges[y0:y1, x0:x1], mask=valid if p.use_mask else None
-    )
+    if search.single:
+        cand = search.evaluate_template(tmpl, valid, (px, py), None, box[:4])
+    else:
+        cand = search.run(box[:4])
+    if cand is None:
+        return invalid(search.failure or "no heading or scale of the search fits the window")
+    result = cand.result
     extras.update(match_ms=result.runtime_ms, score=result.score, **result.extras)
+    extras.update(search.extras(cand))
     if not result.valid:
-        return invalid(result.reason).with_(confidence=result.confidence)
+        return invalid(result.reason, confidence=result.confidence)
     if result.confidence < p.min_confidence:
         return invalid(
-            f"ambiguous match: confidence {result.confidence:.2f} < {p.min_confidence}"
-        ).with_(confidence=result.confidence)
-    col = x0 + result.position[0] + px
-    row = y0 + result.position[1] + py
-    east, north = reference.pixel_to_map(col, row)
-    extras["reference_pixel"] = (float(col), float(row))
+            f"ambiguous match: confidence {result.confidence:.2f} < {p.min_confidence}",
+            confidence=result.confidence,
+        )
+    east, north = reference.pixel_to_map(cand.col, cand.row)
+    extras["reference_pixel"] = (float(cand.col), float(cand.row))
+    if cand.cov_px is None:
+        cov = _covariance(result.confidence, reference.gsd, side, p)
+    else:
+        cap = max(p.sigma_min_px, side / math.sqrt(2.0)) ** 2
+        cov = np.minimum(cand.cov_px, cap) * reference.gsd**2
     return Measurement(
         position=np.array([float(east), float(north)]),
-        covariance=_covariance(result.confidence, reference.gsd, side, p),
+        covariance=cov,
         confidence=result.confidence,
         source=source,
         runtime_ms=(time.perf_counter() - t0) * 1e3,
         extras=extras,
     )
+
+
+def _is_flat(pipeline: Pipeline, reference: ReferenceMap) -> bool:
+    """Is the reference's gray image constant over its valid pixels? (cached per reference)"""
+
+    def build() -> bool:
+        gray = reference.gray
+        vals = gray[reference.valid] if reference.valid is not None else gray
+        return vals.size == 0 or int(vals.max()) == int(vals.min())
+
+    return pipeline.cached_edges(reference, build, tag="flat")

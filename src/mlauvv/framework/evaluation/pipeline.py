@@ -30,6 +30,8 @@ PRESETS: dict[str, tuple[str, ...]] = {
     "classical": tuple(p for p in PAPER_PIPELINES if "+mlp+" not in p),
     # The same nine with phase correlation instead of NCC.
     "paper-phase": tuple(p.replace("+ncc", "+phase") for p in PAPER_PIPELINES),
+    # Appearance-robust matchers on gray input (the 'none' edge stage), and gray NCC to compare.
+    "robust": ("gauss+none+gradorient", "none+none+sift", "none+none+orb", "gauss+none+ncc"),
 }
 """Named groups of pipelines; each of the nine paper pipelines is also named by its spec."""
 
@@ -77,26 +79,31 @@ class Pipeline:
     filter: Any
     edge: Any
     matcher: Any
-    # reference id -> (reference, its edge map): the edge map of the last reference located on.
-    _ref_cache: dict[int, tuple[Any, Any]] = field(default_factory=dict, repr=False, compare=False)
+    # (reference id, tag) -> (reference, data): edge maps per pyramid level and other data of
+    # the last reference located on (see localize.reference_edges).
+    _ref_cache: dict[tuple[int, Any], tuple[Any, Any]] = field(
+        default_factory=dict, repr=False, compare=False
+    )
 
-    def has_cached_edges(self, reference: ReferenceMap) -> bool:
-        """Whether :meth:`cached_edges` holds the edge map of ``reference`` (this very object)."""
-        hit = self._ref_cache.get(id(reference))
+    def has_cached_edges(self, reference: ReferenceMap, tag: Any = 0) -> bool:
+        """Whether :meth:`cached_edges` holds ``tag``'s data of ``reference`` (this very object)."""
+        hit = self._ref_cache.get((id(reference), tag))
         return hit is not None and hit[0] is reference
 
-    def cached_edges(self, reference: ReferenceMap, build: Callable[[], Any]) -> Any:
-        """The edge map of ``reference``, made by ``build()`` on first use and kept for the last
+    def cached_edges(self, reference: ReferenceMap, build: Callable[[], Any], tag: Any = 0) -> Any:
+        """The edge map of ``reference`` (``tag`` 0; other tags: its pyramid levels and data a
+        matcher prepared from them), made by ``build()`` on first use and kept for the last
         reference only (a flight locates on one reference, and a map's edges are large)."""
-        key = id(reference)
+        key = (id(reference), tag)
         hit = self._ref_cache.get(key)
         if hit is not None and hit[0] is reference:
             return hit[1]
-        edges = build()
-        # Keep the reference alive beside its edges so that its id cannot be reused meanwhile.
-        self._ref_cache.clear()
-        self._ref_cache[key] = (reference, edges)
-        return edges
+        data = build()
+        if any(v[0] is not reference for v in self._ref_cache.values()):
+            self._ref_cache.clear()  # another reference: drop all of the old one's data
+        # Keep the reference alive beside its data so that its id cannot be reused meanwhile.
+        self._ref_cache[key] = (reference, data)
+        return data
 
     @classmethod
     def from_spec(
@@ -130,12 +137,16 @@ class Pipeline:
         prior: Any = None,
         *,
         window_m: float | None = None,
+        heading_deg: float | None = None,
+        heading_sigma_deg: float = 0.0,
+        scale_sigma: float = 0.0,
         params: LocateParams | None = None,
     ) -> Measurement:
         """Absolute fix of ``frame`` on ``reference``; see :func:`mlauvv.framework.evaluation.localize.locate`.
 
         ``prior`` is ``(easting, northing)`` or None (whole reference); ``window_m`` the side of
-        the search window in metres (default :data:`~mlauvv.framework.evaluation.localize.DEFAULT_WINDOW_M`).
+        the search window in metres (default :data:`~mlauvv.framework.evaluation.localize.DEFAULT_WINDOW_M`);
+        ``heading_deg`` / ``heading_sigma_deg`` / ``scale_sigma`` as in ``locate``.
         """
         from mlauvv.framework.evaluation.localize import DEFAULT_WINDOW_M, locate
 
@@ -145,6 +156,9 @@ class Pipeline:
             reference,
             prior,
             window_m=DEFAULT_WINDOW_M if window_m is None else window_m,
+            heading_deg=heading_deg,
+            heading_sigma_deg=heading_sigma_deg,
+            scale_sigma=scale_sigma,
             params=params,
         )
 

@@ -1,0 +1,288 @@
+"""The heading / scale / position search inside one fix (used by :func:`localize.locate`).
+
+A *candidate* is one (heading, scale) warp of the frame matched in a box of one pyramid level.
+
+* **Grid**: headings ``h0 + k * step`` within ``+-3 sigma`` (the whole circle when the heading is
+  unknown or 3 sigma reaches 180 deg), scales ``exp(k * scale_step)`` within ``+-2 scale_sigma``.
+* **Coarse**: when the grid has several points or the whole reference is searched, all of them
+  are matched on a downsampled level of the pyramid (the largest that keeps the template's
+  smaller side >= ``min_coarse_px``), cheap because both images are 4^level times smaller.
+* **Refine**: the best coarse candidates (one with a prior, ``relocalize_candidates`` distinct
+  positions without) are re-matched at full resolution in a small box around their position,
+  and heading then scale are refined by halving steps (``h +- step``) down to
+  ``fine_step_deg`` / 1 %. The best candidate by match score wins.
+* Matchers that measure a similarity (``measures_similarity``) need no grid: one match at the
+  prior heading (0 if unknown) gives heading and scale.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+import cv2
+import numpy as np
+
+from mlauvv.framework.evaluation.localize import (
+    edge_map,
+    frame_gsd,
+    reference_edges,
+    warp_frame,
+)
+
+if TYPE_CHECKING:
+    from mlauvv.framework.core.types import Frame, ReferenceMap
+    from mlauvv.framework.evaluation.localize import LocateParams
+    from mlauvv.framework.evaluation.pipeline import Pipeline
+    from mlauvv.plugins.matchers import MatchResult
+
+HEADING_SIGMA_SCALE_DEG = 12.0
+HEADING_SIGMA_FLOOR_DEG = 0.8
+"""Searched heading 1-sigma = hypot(scale / PSR, floor) degrees; calibrated on seeds 1-2 with
+``bench/calibrate_fix_covariance.py``."""
+
+
+@dataclass
+class Candidate:
+    heading: float
+    scale: float
+    level: int
+    result: MatchResult
+    col: float
+    """Level-0 reference column of the principal point (NaN if the match is invalid)."""
+    row: float
+    cov_px: np.ndarray | None
+    """Position covariance in level-0 reference pixels squared, if the matcher models it."""
+    heading_sigma: float | None = None
+    """1-sigma of ``heading`` if the matcher measured it (a similarity)."""
+
+    def better_than(self, other: Candidate | None, similarity: bool) -> bool:
+        if other is None or not other.result.valid:
+            return self.result.valid or other is None
+        if not self.result.valid:
+            return False
+        key = "confidence" if similarity else "score"
+        return getattr(self.result, key) > getattr(other.result, key)
+
+
+class SearchPlan:
+    """What to search for one fix, and the search itself (see the module docstring)."""
+
+    def __init__(self, pipeline, frame, reference, prior, heading, sigma_h, sigma_s, p) -> None:
+        self.pipeline: Pipeline = pipeline
+        self.frame: Frame = frame
+        self.reference: ReferenceMap = reference
+        self.prior = prior
+        self.p: LocateParams = p
+        self.heading_known = heading is not None
+        self.heading0 = float(heading) if heading is not None else 0.0
+        self.sigma_h = sigma_h
+        self.sigma_s = sigma_s
+        matcher = pipeline.matcher
+        self.similarity = bool(getattr(matcher, "measures_similarity", False))
+        self.uses_mask = bool(getattr(matcher, "uses_mask", False))
+        self.headings, self.h_step = self._heading_grid()
+        self.scales, self.s_step = self._scale_grid()
+        self.single = prior is not None and len(self.headings) * len(self.scales) == 1
+        self.failure: str | None = None
+        self.evals = 0
+        self.level = 0
+
+    @classmethod
+    def make(cls, pipeline, frame, reference, prior, heading, sigma_h, sigma_s, p) -> SearchPlan:
+        return cls(pipeline, frame, reference, prior, heading, sigma_h, sigma_s, p)
+
+    # -- grids -----------------------------------------------------------------------------
+    def _heading_grid(self) -> tuple[list[float], float]:
+        if self.similarity:
+            return [self.heading0], 0.0
+        step = float(self.p.coarse_step_deg)
+        reach = 180.0 if not self.heading_known else min(3.0 * self.sigma_h, 180.0)
+        if reach <= 0:
+            return [self.heading0], 0.0
+        if reach >= 180.0:
+            n = max(1, round(360.0 / step))
+            step = 360.0 / n
+            return [self.heading0 + k * step for k in range(n)], step
+        step = min(step, reach)
+        n = math.ceil(reach / step - 1e-9)
+        return [self.heading0 + k * step for k in range(-n, n + 1)], step
+
+    def _scale_grid(self) -> tuple[list[float], float]:
+        if self.similarity or self.sigma_s <= 0:
+            return [1.0], 0.0
+        reach = 2.0 * math.log1p(self.sigma_s)
+        step = min(float(self.p.scale_step), reach)
+        n = min(math.ceil(reach / step - 1e-9), max(0, (self.p.max_scales - 1) // 2))
+        return [math.exp(k * step) for k in range(-n, n + 1)], step
+
+    # -- one candidate ---------------------------------------------------------------------
+    def _search_image(self, level: int, box: tuple[int, int, int, int]) -> Any:
+        x0, y0, x1, y1 = box
+        edges = reference_edges(self.pipeline, self.reference, self.p.border_px, level)
+        matcher = self.pipeline.matcher
+        if not (hasattr(matcher, "prepare") and hasattr(matcher, "crop_prepared")):
+            return edges[y0:y1, x0:x1]
+        prepared = self.pipeline.cached_edges(
+            self.reference, lambda: matcher.prepare(edges), tag=("prepared", level)
+        )
+        return matcher.crop_prepared(prepared, box)
+
+    def evaluate_template(
+        self, tmpl, valid, pp, search_image, box, t0=None, *, level=0, heading=None, scale=1.0
+    ) -> Candidate | None:
+        """Match one template in ``box`` (of ``level``); None if it does not fit the box."""
+        heading = self.heading0 if heading is None else heading
+        x0, y0, x1, y1 = box
+        th, tw = tmpl.shape
+        room = self.p.min_shift_px - 1
+        if x1 - x0 < tw + room or y1 - y0 < th + room:
+            return None
+        matcher = self.pipeline.matcher
+        if self.uses_mask:
+            b = self.p.border_px
+            mask = cv2.erode(valid.astype(np.uint8), np.ones((2 * b + 1, 2 * b + 1), np.uint8))
+            mask = mask > 0
+        else:
+            mask = valid if self.p.use_mask else None
+        if search_image is None:
+            search_image = self._search_image(level, box)
+        if isinstance(search_image, np.ndarray):
+            res = matcher.match(tmpl, search_image, mask=mask)
+        else:
+            res = matcher.match_prepared(tmpl, search_image, mask=mask)
+        self.evals += 1
+        px, py = pp
+        cov, h_sigma = res.covariance, None
+        if not res.valid:
+            col = row = float("nan")
+        elif self.similarity:
+            a = np.asarray(res.extras["affine"])
+            u, v = a @ np.array([px, py, 1.0])
+            col, row = x0 + float(u), y0 + float(v)
+            cov = matcher.point_covariance(res, px, py)
+            heading = heading + float(res.extras["rotation_deg"])
+            scale = scale * float(res.extras["scale"])
+            h_sigma = float(res.extras["rotation_sigma_deg"])
+        else:
+            col = x0 + res.position[0] + px
+            row = y0 + res.position[1] + py
+        if level > 0:
+            f = 2**level
+            col, row = (col + 0.5) * f - 0.5, (row + 0.5) * f - 0.5
+            cov = None if cov is None else cov * (f * f)
+        return Candidate(heading, scale, level, res, col, row, cov, h_sigma)
+
+    def evaluate(self, heading: float, scale: float, level: int, box) -> Candidate | None:
+        f = 2**level
+        warped, valid, pp = warp_frame(self.frame, self.reference.gsd * f, heading, scale)
+        tmpl = edge_map(self.pipeline, warped, valid, self.p.border_px)
+        return self.evaluate_template(
+            tmpl, valid, pp, None, box, level=level, heading=heading, scale=scale
+        )
+
+    # -- the search ------------------------------------------------------------------------
+    def _choose_level(self, tmpl_min_side: int) -> int:
+        if self.similarity or (
+            self.prior is not None and len(self.headings) * len(self.scales) == 1
+        ):
+            return 0
+        level = 0
+        while level < self.p.max_level and tmpl_min_side / 2 ** (level + 1) >= self.p.min_coarse_px:
+            level += 1
+        return level
+
+    def _local_box(self, cand: Candidate, box, level: int) -> tuple[int, int, int, int]:
+        cam = self.frame.camera
+        gsd = frame_gsd(self.frame.record) * max(self.scales) * 1.05
+        half = 0.5 * math.hypot(cam.width, cam.height) * gsd / self.reference.gsd
+        margin = 2 * 2**level + self.p.min_shift_px + 2
+        r = math.ceil(half + margin)
+        x0, y0, x1, y1 = box
+        c, w = round(cand.col), round(cand.row)
+        return max(x0, c - r), max(y0, w - r), min(x1, c + r + 1), min(y1, w + r + 1)
+
+    def run(self, box: tuple[int, int, int, int]) -> Candidate | None:
+        """The best candidate over the grid in ``box`` (level-0 pixels), coarse to fine."""
+        if self.similarity:
+            return self.evaluate(self.heading0, 1.0, 0, box)
+        cam = self.frame.camera
+        side = min(cam.width, cam.height) * frame_gsd(self.frame.record) / self.reference.gsd
+        level = self._choose_level(int(side))
+        self.level = level
+        f = 2**level
+        lbox = (box[0] // f, box[1] // f, box[2] // f, box[3] // f) if level else box
+        coarse = []
+        for s in self.scales:
+            for h in self.headings:
+                c = self.evaluate(h, s, level, lbox)
+                if c is not None:
+                    coarse.append(c)
+        if not coarse:
+            self.failure = "no heading or scale of the search lets the frame fit the window"
+            return None
+        valid = [c for c in coarse if c.result.valid]
+        if not valid:
+            return coarse[0]
+        valid.sort(key=lambda c: c.result.score, reverse=True)
+        k = self.p.relocalize_candidates if self.prior is None else 1
+        seeds: list[Candidate] = []
+        apart = 0.25 * side
+        for c in valid:
+            if all(math.hypot(c.col - s.col, c.row - s.row) > apart for s in seeds):
+                seeds.append(c)
+            if len(seeds) >= k:
+                break
+        best = None
+        for seed in seeds:
+            cand = self._refine(seed, box)
+            if cand is not None and cand.better_than(best, False):
+                best = cand
+        return best if best is not None else seeds[0]
+
+    def _refine(self, seed: Candidate, box) -> Candidate | None:
+        local = self._local_box(seed, box, seed.level)
+        h, s = seed.heading, seed.scale
+        best = self.evaluate(h, s, 0, local)
+        if best is None or not best.result.valid:
+            return best
+
+        def improve(values: list[tuple[float, float]]) -> None:
+            nonlocal best, h, s
+            for hh, ss in values:
+                c = self.evaluate(hh, ss, 0, local)
+                if c is not None and c.better_than(best, False):
+                    best, h, s = c, hh, ss
+
+        step = self.h_step / 2
+        while self.h_step > 0 and step >= self.p.fine_step_deg:
+            improve([(h - step, s), (h + step, s)])
+            step /= 2
+        step = self.s_step / 2
+        while self.s_step > 0 and step >= 0.01:
+            improve([(h, s * math.exp(-step)), (h, s * math.exp(step))])
+            step /= 2
+        return best
+
+    def extras(self, cand: Candidate) -> dict[str, Any]:
+        """``heading_deg``, ``heading_sigma_deg``, ``scale`` and search statistics."""
+        searched = len(self.headings) > 1
+        if cand.heading_sigma is not None and cand.result.valid:
+            sigma, measured = cand.heading_sigma, True
+        elif searched and cand.result.valid:
+            conf = max(float(cand.result.confidence), 1e-3)
+            sigma, measured = (
+                math.hypot(HEADING_SIGMA_SCALE_DEG / conf, HEADING_SIGMA_FLOOR_DEG),
+                True,
+            )
+        else:
+            sigma, measured = (self.sigma_h if self.heading_known else 180.0), False
+        return {
+            "heading_deg": float(cand.heading % 360.0),
+            "heading_sigma_deg": float(sigma),
+            "heading_measured": measured,
+            "scale": float(cand.scale),
+            "search_evals": self.evals,
+            "search_level": self.level,
+        }
