@@ -174,11 +174,12 @@ def test_non_finite_or_malformed_prior_is_a_clear_error(ref, prior):
         Pipeline.from_spec("none+canny+ncc").locate(frame, ref, prior)
 
 
-def test_missing_heading_prior_is_a_clear_error(ref):
-    frame = frame_at(ref, 250.0, 250.0, 0.0)
+def test_missing_heading_prior_means_the_heading_is_searched(ref):
+    frame = frame_at(ref, 250.0, 250.0, 140.0)
     no_heading = Frame(dataclasses.replace(frame.record, heading=None), frame.image)
-    with pytest.raises(InputError, match="frame 0 .*heading prior missing"):
-        Pipeline.from_spec("none+canny+ncc").locate(no_heading, ref, frame.position)
+    m = Pipeline.from_spec("none+canny+ncc").locate(no_heading, ref, frame.position)
+    assert m.valid and error_m(m, frame) < 2 * ref.gsd
+    assert abs((m.extras["heading_deg"] - 140.0 + 180.0) % 360.0 - 180.0) < 3.0
 
 
 @pytest.mark.parametrize("altitude", [math.nan, 0.0, -5.0])

@@ -10,8 +10,8 @@ from mlauvv.testing import parametrize_with_checks
 
 BUILTINS = {
     "filters": {"none", "average", "gauss", "median"},
-    "edges": {"sobel", "canny", "mlp", "mlp-lut", "mlp-fpga"},
-    "matchers": {"ncc", "phase"},
+    "edges": {"none", "sobel", "canny", "mlp", "mlp-lut", "mlp-fpga"},
+    "matchers": {"ncc", "phase", "gradorient", "sift", "orb"},
     "vo": {"orb", "sift", "klt"},
     "features": {"stats8", "hist", "moments"},
     "selectors": {"mlp", "bayes-net", "single-best", "oracle", "random"},

@@ -46,6 +46,12 @@ def search_edges() -> np.ndarray:
 
 
 @functools.cache
+def search_gray() -> np.ndarray:
+    """The gray texture :func:`search_edges` is made from (for ``input_kind = "gray"`` matchers)."""
+    return noise_texture((160, 180), 11, 2.0)
+
+
+@functools.cache
 def feature_image() -> np.ndarray:
     """A 288x360 textured frame for the feature extractors."""
     return noise_texture((288, 360), 5, 1.5)

@@ -50,6 +50,7 @@ def check_filter_params_round_trip(ctx: Context) -> None:
 
 
 # -- edges: (H, W) uint8 gray -> (H, W) uint8 in {0, 1} ---------------------------------------
+# (a class with ``output_kind = "gray"``, such as ``none``, returns the gray image itself)
 
 
 @check("edges")
@@ -57,8 +58,11 @@ def check_edges_dtype_and_shape(ctx: Context) -> None:
     ext, img = ctx.make(), _data.sine_texture()
     out = ctx.call(ext.extract, img)
     expect(out.dtype == np.uint8 and out.shape == img.shape, f"got {out.dtype} {out.shape}")
-    expect(set(np.unique(out).tolist()) <= {0, 1}, "values outside {0, 1}")
-    expect(out.any(), "no edge at all on a textured image")
+    if getattr(ctx.factory, "output_kind", "binary") == "gray":
+        expect(np.array_equal(out, img), "a gray-output stage must return the gray image")
+    else:
+        expect(set(np.unique(out).tolist()) <= {0, 1}, "values outside {0, 1}")
+        expect(out.any(), "no edge at all on a textured image")
     out_bgr = ctx.call(ext.extract, np.dstack([img, img, img]))
     expect(out_bgr.shape == img.shape and out_bgr.dtype == np.uint8, "a BGR image failed")
 
@@ -135,11 +139,28 @@ def check_features_params_are_json(ctx: Context) -> None:
 
 
 # -- matchers: match(template, search, *, mask=None) -> MatchResult ---------------------------
+# A matcher whose class says ``input_kind = "gray"`` (gradorient, sift, orb) is checked on the
+# gray texture; the others on its binary Canny edges, as in an edge pipeline.
+
+
+def _search(ctx: Context) -> np.ndarray:
+    gray = getattr(ctx.factory, "input_kind", "edges") == "gray"
+    return (_data.search_gray() if gray else _data.search_edges()).copy()
+
+
+@check("matchers")
+def check_matcher_covariance_is_2x2_spd_when_given(ctx: Context) -> None:
+    s = _search(ctx)
+    cov = ctx.make().match(s[40:90, 70:130], s).covariance
+    if cov is not None:
+        cov = np.asarray(cov)
+        expect(cov.shape == (2, 2) and bool(np.all(np.isfinite(cov))), f"covariance {cov}")
+        expect(np.allclose(cov, cov.T) and np.linalg.eigvalsh(cov).min() > 0, "not SPD")
 
 
 @check("matchers")
 def check_matcher_finds_an_exact_cut(ctx: Context) -> None:
-    s = _data.search_edges()
+    s = _search(ctx)
     res = ctx.make().match(s[40:90, 70:130], s)
     expect(res.valid, f"invalid match: {res.reason}")
     x, y = res.position
@@ -149,7 +170,7 @@ def check_matcher_finds_an_exact_cut(ctx: Context) -> None:
 @check("matchers")
 def check_matcher_result_types_for_each_dtype(ctx: Context) -> None:
     for dtype in (np.uint8, np.float32, np.float64):
-        s = _data.search_edges().astype(dtype)
+        s = _search(ctx).astype(dtype)
         res = ctx.make().match(s[40:90, 70:130], s)
         x, y = res.position
         expect(isinstance(x, float) and isinstance(y, float), f"{dtype}: position not floats")
@@ -160,14 +181,14 @@ def check_matcher_result_types_for_each_dtype(ctx: Context) -> None:
 
 @check("matchers")
 def check_matcher_mixed_dtypes(ctx: Context) -> None:
-    s = _data.search_edges()
+    s = _search(ctx)
     x, y = ctx.make().match(s[40:90, 70:130].astype(np.float32), s).position
     expect(abs(x - 70) <= 1 and abs(y - 40) <= 1, f"found ({x}, {y}), not (70, 40)")
 
 
 @check("matchers")
 def check_matcher_refuses_bad_input(ctx: Context) -> None:
-    s = _data.search_edges()
+    s = _search(ctx)
     for bad in (np.zeros((5, 5), np.int16), np.zeros((5, 5, 2), np.uint8), np.full((5, 5), np.inf)):
         with raises(InputError, match=f"matcher '{ctx.name}'"):
             ctx.make().match(bad, s)
@@ -177,13 +198,13 @@ def check_matcher_refuses_bad_input(ctx: Context) -> None:
 
 @check("matchers")
 def check_matcher_undefined_correlation_is_invalid(ctx: Context) -> None:
-    res = ctx.make().match(np.zeros((20, 20), np.uint8), _data.search_edges())
+    res = ctx.make().match(np.zeros((20, 20), np.uint8), _search(ctx))
     expect(not res.valid and res.reason, "a constant template must give an invalid result")
 
 
 @check("matchers")
 def check_matcher_deterministic_and_inputs_untouched(ctx: Context) -> None:
-    m, s = ctx.make(), _data.search_edges().copy()
+    m, s = ctx.make(), _search(ctx).copy()
     t = s[10:60, 20:90].copy()
     before_s, before_t = s.copy(), t.copy()
     a, b = m.match(t, s), m.match(t, s)

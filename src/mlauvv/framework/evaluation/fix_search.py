@@ -8,9 +8,9 @@ A *candidate* is one (heading, scale) warp of the frame matched in a box of one 
   are matched on a downsampled level of the pyramid (the largest that keeps the template's
   smaller side >= ``min_coarse_px``), cheap because both images are 4^level times smaller.
 * **Refine**: the best coarse candidates (one with a prior, ``relocalize_candidates`` distinct
-  positions without) are re-matched at full resolution in a small box around their position,
-  and heading then scale are refined by halving steps (``h +- step``) down to
-  ``fine_step_deg`` / 1 %. The best candidate by match score wins.
+  positions without) are re-matched at full resolution in a small box around their position;
+  the best of them has heading then scale refined by halving steps (``h +- step``) down to
+  ``fine_step_deg`` / 1 %. Candidates are compared by match score.
 * Matchers that measure a similarity (``measures_similarity``) need no grid: one match at the
   prior heading (0 if unknown) gives heading and scale.
 """
@@ -234,19 +234,19 @@ class SearchPlan:
                 seeds.append(c)
             if len(seeds) >= k:
                 break
-        best = None
+        # Each seed is matched once at full resolution; only the best one is refined.
+        best, best_box = None, None
         for seed in seeds:
-            cand = self._refine(seed, box)
+            local = self._local_box(seed, box, seed.level)
+            cand = self.evaluate(seed.heading, seed.scale, 0, local)
             if cand is not None and cand.better_than(best, False):
-                best = cand
-        return best if best is not None else seeds[0]
-
-    def _refine(self, seed: Candidate, box) -> Candidate | None:
-        local = self._local_box(seed, box, seed.level)
-        h, s = seed.heading, seed.scale
-        best = self.evaluate(h, s, 0, local)
+                best, best_box = cand, local
         if best is None or not best.result.valid:
-            return best
+            return best if best is not None else seeds[0]
+        return self._refine(best, best_box)
+
+    def _refine(self, best: Candidate, local) -> Candidate:
+        h, s = best.heading, best.scale
 
         def improve(values: list[tuple[float, float]]) -> None:
             nonlocal best, h, s
