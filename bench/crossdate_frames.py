@@ -89,13 +89,17 @@ def naip_camera(altitude: float, gsd: float = 2.5) -> CameraIntrinsics:
 def naip_cases(
     seed: int, n: int, *, altitude: float = 600.0, heading_std: float = 10.0,
     offset_m: float = 100.0, noise: float = 4.0, root: Path | None = None,
+    same_date: bool = False,
 ) -> Iterator[Case]:  # fmt: skip
-    """``n`` frames from NAIP 2010 located against NAIP 2020 (window: frame box + 2 offsets)."""
+    """``n`` frames from NAIP 2010 located against NAIP 2020 (window: frame box + 2 offsets).
+
+    ``same_date``: against the 2010 image itself (a same-date control).
+    """
     root = root or data_dir()
     if root is None:
         raise FileNotFoundError("NAIP data not found: set MLAUVV_DATA or place ../shared/data")
     old = ReferenceMap.from_file(root / "naip" / NAIP_OLD)
-    new = ReferenceMap.from_file(root / "naip" / NAIP_NEW)
+    new = old if same_date else ReferenceMap.from_file(root / "naip" / NAIP_NEW)
     cam = naip_camera(altitude)
     gsd = cam.gsd(altitude)
     radius = 0.5 * math.hypot(cam.width, cam.height) * gsd
@@ -113,9 +117,12 @@ def naip_cases(
                         cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)  # fmt: skip
         img = np.clip(img + rng.normal(0, noise, img.shape), 0, 255).astype(np.uint8)
         prior, h_prior = _priors(rng, pos, heading, heading_std, offset_m)
-        rec = FrameRecord(i, float(i), cam, altitude, heading=h_prior, position=pos, name=f"naip{i}")
+        rec = FrameRecord(
+            i, float(i), cam, altitude, heading=h_prior, position=pos, name=f"naip{i}"
+        )
+        pair = "2010 vs 2010" if same_date else "2010 vs 2020"
         yield Case(Frame(rec, img), new, prior, heading, heading_std, window,
-                   f"NAIP 2010 vs 2020, {altitude:.0f} m, seed {seed}")  # fmt: skip
+                   f"NAIP {pair}, {altitude:.0f} m, seed {seed}")  # fmt: skip
 
 
 def heading_error(a: float, b: float) -> float:

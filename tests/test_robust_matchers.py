@@ -72,6 +72,7 @@ def test_feature_matchers_measure_rotation_and_scale(name, gray, angle, scale):
 
 def test_feature_point_covariance_grows_away_from_the_inliers(gray):
     m = SiftMatcher()
+    m.sigma_floor_px = 0.0  # the model itself, not its floor
     noise = np.random.default_rng(0).normal(0, 12, (100, 120))
     tmpl = np.clip(gray[60:160, 90:210] + noise, 0, 255).astype(np.uint8)  # residuals > 0
     res = m.match(tmpl, gray)

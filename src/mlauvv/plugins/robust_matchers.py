@@ -40,8 +40,10 @@ from mlauvv.plugins.matchers import MatchResult, _check_inputs, _peak_stats
 _EPS = 1e-12
 
 
-def orientation_field(image: np.ndarray, mask: np.ndarray | None, saturation: float) -> np.ndarray:
-    """``(H, W, 2)`` float32 real and imaginary parts of the doubled-angle gradient field.
+def orientation_field(
+    image: np.ndarray, mask: np.ndarray | None, saturation: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Real and imaginary parts (float32 ``(H, W)`` each) of the doubled-angle gradient field.
 
     Pixels outside ``mask`` (and one pixel inside its border, where the Sobel kernel reads the
     fill) are zero.
@@ -56,14 +58,19 @@ def orientation_field(image: np.ndarray, mask: np.ndarray | None, saturation: fl
         keep = cv2.erode(mask.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
         energy = float(m2[keep].mean()) if keep.any() else 0.0
     else:
-        energy = float(m2.mean())
+        energy = float(cv2.mean(m2)[0])
     den = m2 + np.float32(saturation * energy + _EPS)
     re = (gx * gx - gy * gy) / den
     im = (2.0 * gx * gy) / den
     if keep is not None:
         re[~keep] = 0.0
         im[~keep] = 0.0
-    return cv2.merge([re, im])
+    return re, im
+
+
+def _box_sums(ii: np.ndarray, h: int, w: int) -> np.ndarray:
+    """Sums over every ``h x w`` window of the image whose integral image is ``ii``."""
+    return ii[h:, w:] - ii[:-h, w:] - ii[h:, :-w] + ii[:-h, :-w]
 
 
 class GradientOrientationMatcher(Algorithm):
@@ -71,16 +78,19 @@ class GradientOrientationMatcher(Algorithm):
 
     ``saturation``: ``c^2`` as a multiple of the image's mean squared gradient (small: every
     gradient counts as 1, large: weight grows with magnitude). ``exclude_radius``: PSR
-    sidelobe exclusion, as for ``ncc``. ``min_energy``: fields whose mean magnitude is lower
+    sidelobe exclusion, as for ``ncc``. ``min_energy``: fields whose mean squared magnitude is lower
     are "no texture" (an invalid result).
     """
 
     registry_name = "gradorient"
     input_kind = "gray"
     uses_mask = True
-    # Calibrated (bench/calibrate_fix_covariance.py, seeds 1-2): sigma_px = hypot(a / PSR, b).
-    sigma_scale_px = 6.0
-    sigma_floor_px = 0.35
+    # Calibrated with bench/calibrate_fix_covariance.py on synthetic seeds 1-2 over *all* valid
+    # fixes (gross mismatches included, they are what a low PSR means):
+    # sigma_px = hypot(sigma_scale_px * PSR ** -sigma_power, sigma_floor_px).
+    sigma_scale_px = 1.1e4
+    sigma_power = 4.0
+    sigma_floor_px = 1.2
 
     def __init__(
         self, *, saturation: float = 0.25, exclude_radius: int = 5, min_energy: float = 1e-3
@@ -104,15 +114,20 @@ class GradientOrientationMatcher(Algorithm):
         self._check_params()
         who = f"matcher {self.registry_name!r}"
         _, s, _ = _check_inputs(who, search[:1, :1], search, None)
-        field = orientation_field(s, None, self.saturation)
-        return {"field": field, "shape": s.shape, "energy": float(np.abs(field).mean())}
+        re, im = orientation_field(s, None, self.saturation)
+        # Integral of |field|^2: the window energies of the normalisation, for any crop.
+        ii = cv2.integral(re * re + im * im, sdepth=cv2.CV_64F)
+        return {"re": re, "im": im, "ii": ii}
 
     @staticmethod
     def crop_prepared(prepared: dict[str, Any], box: tuple[int, int, int, int]) -> dict[str, Any]:
-        """The prepared state of the ``(x0, y0, x1, y1)`` crop of a prepared image."""
+        """The prepared state of the ``(x0, y0, x1, y1)`` crop of a prepared image (views)."""
         x0, y0, x1, y1 = box
-        field = prepared["field"][y0:y1, x0:x1]
-        return {"field": field, "shape": field.shape[:2], "energy": float(np.abs(field).mean())}
+        return {
+            "re": prepared["re"][y0:y1, x0:x1],
+            "im": prepared["im"][y0:y1, x0:x1],
+            "ii": prepared["ii"][y0 : y1 + 1, x0 : x1 + 1],
+        }
 
     def match(
         self, template: np.ndarray, search: np.ndarray, *, mask: np.ndarray | None = None
@@ -134,26 +149,34 @@ class GradientOrientationMatcher(Algorithm):
         """:meth:`match` against a search image already turned into a field by :meth:`prepare`."""
         t0 = time.perf_counter() if t0 is None else t0
         who = f"matcher {self.registry_name!r}"
-        big = prepared["field"]
-        t, _, m = _check_inputs(who, template, np.empty(prepared["shape"], np.uint8), mask)
+        re_s, im_s, ii = prepared["re"], prepared["im"], prepared["ii"]
+        t, _, m = _check_inputs(who, template, np.empty(re_s.shape, np.uint8), mask)
 
         def invalid(reason: str) -> MatchResult:
             return MatchResult.invalid(reason, runtime_ms=(time.perf_counter() - t0) * 1e3)
 
-        field = orientation_field(t, m, self.saturation)
-        used = np.abs(field[..., 0]) + np.abs(field[..., 1])
-        if float(used.mean()) < self.min_energy or not used.any():
+        re_t, im_t = orientation_field(t, m, self.saturation)
+        t_energy = float(cv2.norm(re_t, cv2.NORM_L2SQR) + cv2.norm(im_t, cv2.NORM_L2SQR))
+        if t_energy < self.min_energy * t.size:
             return invalid("constant template (no texture in the frame): orientation undefined")
-        if prepared["energy"] < self.min_energy:
+        n_s = re_s.size
+        s_energy = float(ii[-1, -1] - ii[0, -1] - ii[-1, 0] + ii[0, 0])
+        if s_energy < self.min_energy * n_s:
             return invalid(
                 "constant search region (no texture in the reference window): orientation undefined"
             )
-        surface = cv2.matchTemplate(big, field, cv2.TM_CCORR_NORMED)
-        if not np.all(np.isfinite(surface)):
-            surface = np.nan_to_num(surface, nan=0.0, posinf=0.0, neginf=0.0)
+        # Two one-channel correlations are ~4x cheaper in OpenCV than one two-channel one.
+        surface = cv2.matchTemplate(re_s, re_t, cv2.TM_CCORR)
+        surface += cv2.matchTemplate(im_s, im_t, cv2.TM_CCORR)
+        h, w = t.shape
+        den = np.sqrt(np.maximum(_box_sums(ii, h, w), 0.0) * t_energy).astype(np.float32)
+        floor = np.float32(1e-6 * math.sqrt(t_energy * s_energy / n_s * h * w) + _EPS)
+        surface /= np.maximum(den, floor)
         st = _peak_stats(surface, None, int(self.exclude_radius))
         psr = st["psr"]
-        sigma = math.hypot(self.sigma_scale_px / max(psr, 1e-3), self.sigma_floor_px)
+        sigma = math.hypot(
+            self.sigma_scale_px * max(psr, 1e-3) ** -self.sigma_power, self.sigma_floor_px
+        )
         sigma = min(sigma, math.hypot(*surface.shape))
         return MatchResult(
             position=(st["x"], st["y"]),
@@ -188,10 +211,11 @@ class _FeatureMatcher(Algorithm):
     uses_mask = True
     measures_similarity = True
     norm = cv2.NORM_L2
-    # Calibrated (bench/calibrate_fix_covariance.py, seeds 1-2): the position variance is
+    # Calibrated with bench/calibrate_fix_covariance.py (NAIP same-date seed 1: the feature
+    # matchers rarely match across dates): the position variance is
     # ``sigma_gain^2 * residual^2 * (1 / n + d^2 / sum r^2)``, floored at ``sigma_floor_px``.
-    sigma_gain = 2.0
-    sigma_floor_px = 0.35
+    sigma_gain = 0.375
+    sigma_floor_px = 0.2
 
     def __init__(
         self,

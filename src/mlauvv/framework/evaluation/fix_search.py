@@ -7,10 +7,11 @@ A *candidate* is one (heading, scale) warp of the frame matched in a box of one 
 * **Coarse**: when the grid has several points or the whole reference is searched, all of them
   are matched on a downsampled level of the pyramid (the largest that keeps the template's
   smaller side >= ``min_coarse_px``), cheap because both images are 4^level times smaller.
-* **Refine**: the best coarse candidates (one with a prior, ``relocalize_candidates`` distinct
-  positions without) are re-matched at full resolution in a small box around their position;
-  the best of them has heading then scale refined by halving steps (``h +- step``) down to
-  ``fine_step_deg`` / 1 %. Candidates are compared by match score.
+* **Refine**: the best coarse candidate (without a prior: the best of ``relocalize_candidates``
+  distinct coarse peaks, told apart one level finer) has heading then scale refined on the
+  coarse level by halving steps (``h +- step``) down to ``fine_step_deg`` / 1 %, each match in a
+  tight box around its position; then one full-resolution match in a tight box gives the
+  position. Candidates are compared by match score.
 * Matchers that measure a similarity (``measures_similarity``) need no grid: one match at the
   prior heading (0 if unknown) gives heading and scale.
 """
@@ -24,6 +25,7 @@ from typing import TYPE_CHECKING, Any
 import cv2
 import numpy as np
 
+from mlauvv.framework.core.geometry import north_up_matrix, warp_north_up
 from mlauvv.framework.evaluation.localize import (
     edge_map,
     frame_gsd,
@@ -37,10 +39,15 @@ if TYPE_CHECKING:
     from mlauvv.framework.evaluation.pipeline import Pipeline
     from mlauvv.plugins.matchers import MatchResult
 
-HEADING_SIGMA_SCALE_DEG = 12.0
-HEADING_SIGMA_FLOOR_DEG = 0.8
-"""Searched heading 1-sigma = hypot(scale / PSR, floor) degrees; calibrated on seeds 1-2 with
-``bench/calibrate_fix_covariance.py``."""
+HEADING_SIGMA_SCALE_DEG = 250.0
+HEADING_SIGMA_POWER = 3.5
+HEADING_SIGMA_FLOOR_DEG = 1.2
+"""Searched heading 1-sigma = hypot(scale * PSR ** -power, floor) degrees; calibrated on
+synthetic seeds 1-2 with ``bench/calibrate_fix_covariance.py``."""
+
+
+RELOCALIZE_FINAL_PX = 100
+"""Half-size of the full-resolution box of a whole-reference search's final match."""
 
 
 @dataclass
@@ -88,6 +95,7 @@ class SearchPlan:
         self.failure: str | None = None
         self.evals = 0
         self.level = 0
+        self._shrunk: dict[int, tuple[np.ndarray, float]] = {}
 
     @classmethod
     def make(cls, pipeline, frame, reference, prior, heading, sigma_h, sigma_s, p) -> SearchPlan:
@@ -174,13 +182,55 @@ class SearchPlan:
             cov = None if cov is None else cov * (f * f)
         return Candidate(heading, scale, level, res, col, row, cov, h_sigma)
 
-    def evaluate(self, heading: float, scale: float, level: int, box) -> Candidate | None:
-        f = 2**level
-        warped, valid, pp = warp_frame(self.frame, self.reference.gsd * f, heading, scale)
+    def evaluate(
+        self, heading: float, scale: float, level: int, box, around=None, grow: int = 0
+    ) -> Candidate | None:
+        """One warp + match on ``level`` in ``box`` (that level's pixels); with ``around`` (a
+        level-0 candidate) only in a tight box where its principal point may have moved to."""
+        warped, valid, pp = self._warp(heading, scale, level)
         tmpl = edge_map(self.pipeline, warped, valid, self.p.border_px)
+        if around is not None:
+            box = self._tight_box(around, box, level, pp, tmpl.shape, grow)
         return self.evaluate_template(
             tmpl, valid, pp, None, box, level=level, heading=heading, scale=scale
         )
+
+    def _warp(self, heading: float, scale: float, level: int):
+        """:func:`warp_frame` at ``level``; coarse levels warp a frame shrunk once per level
+        (area average) instead of blurring the full frame for every heading."""
+        target = self.reference.gsd * 2**level
+        if level == 0:
+            return warp_frame(self.frame, target, heading, scale)
+        gsd = frame_gsd(self.frame.record)
+        hit = self._shrunk.get(level)
+        if hit is None:
+            gray = self.frame.gray
+            k = min(1.0, gsd * min(self.scales) / target)
+            h, w = gray.shape
+            size = (max(1, round(w * k)), max(1, round(h * k)))
+            small = cv2.resize(gray, size, interpolation=cv2.INTER_AREA) if k < 1 else gray
+            hit = self._shrunk[level] = (small, small.shape[1] / w)
+        small, k = hit
+        g = gsd * scale / k
+        warped, valid = warp_north_up(small, heading, g, target)
+        m, _ = north_up_matrix(small.shape[1], small.shape[0], heading, g, target)
+        cam = self.frame.camera
+        px, py = m @ np.array([(cam.cx + 0.5) * k - 0.5, (cam.cy + 0.5) * k - 0.5, 1.0])
+        return warped, valid, (float(px), float(py))
+
+    def _tight_box(
+        self, cand: Candidate, box, level: int, pp, shape, grow: int = 0
+    ) -> tuple[int, int, int, int]:
+        """The template's box at ``cand``'s position on ``level``, grown by the coarse level's
+        uncertainty (two of its pixels) and the room to move."""
+        f = 2**level
+        col = (cand.col + 0.5) / f - 0.5 - pp[0]
+        row = (cand.row + 0.5) / f - 0.5 - pp[1]
+        m = math.ceil(2 * 2**self.level / f) + self.p.min_shift_px + 1 + grow
+        x0, y0 = math.floor(col) - m, math.floor(row) - m
+        x1, y1 = x0 + shape[1] + 2 * m + 1, y0 + shape[0] + 2 * m + 1
+        bx0, by0, bx1, by1 = box
+        return max(x0, bx0), max(y0, by0), min(x1, bx1), min(y1, by1)
 
     # -- the search ------------------------------------------------------------------------
     def _choose_level(self, tmpl_min_side: int) -> int:
@@ -193,36 +243,29 @@ class SearchPlan:
             level += 1
         return level
 
-    def _local_box(self, cand: Candidate, box, level: int) -> tuple[int, int, int, int]:
-        cam = self.frame.camera
-        gsd = frame_gsd(self.frame.record) * max(self.scales) * 1.05
-        half = 0.5 * math.hypot(cam.width, cam.height) * gsd / self.reference.gsd
-        margin = 2 * 2**level + self.p.min_shift_px + 2
-        r = math.ceil(half + margin)
-        x0, y0, x1, y1 = box
-        c, w = round(cand.col), round(cand.row)
-        return max(x0, c - r), max(y0, w - r), min(x1, c + r + 1), min(y1, w + r + 1)
-
     def run(self, box: tuple[int, int, int, int]) -> Candidate | None:
         """The best candidate over the grid in ``box`` (level-0 pixels), coarse to fine."""
         if self.similarity:
             return self.evaluate(self.heading0, 1.0, 0, box)
         cam = self.frame.camera
         side = min(cam.width, cam.height) * frame_gsd(self.frame.record) / self.reference.gsd
-        level = self._choose_level(int(side))
-        self.level = level
-        f = 2**level
-        lbox = (box[0] // f, box[1] // f, box[2] // f, box[3] // f) if level else box
-        coarse = []
-        for s in self.scales:
-            for h in self.headings:
-                c = self.evaluate(h, s, level, lbox)
-                if c is not None:
-                    coarse.append(c)
+        # A level too coarse for the pipeline (no edges left at all) falls back to a finer one.
+        for level in range(self._choose_level(int(side)), -1, -1):
+            self.level = level
+            f = 2**level
+            lbox = (box[0] // f, box[1] // f, box[2] // f, box[3] // f) if level else box
+            coarse = []
+            for s in self.scales:
+                for h in self.headings:
+                    c = self.evaluate(h, s, level, lbox)
+                    if c is not None:
+                        coarse.append(c)
+            valid = [c for c in coarse if c.result.valid]
+            if valid:
+                break
         if not coarse:
             self.failure = "no heading or scale of the search lets the frame fit the window"
             return None
-        valid = [c for c in coarse if c.result.valid]
         if not valid:
             return coarse[0]
         valid.sort(key=lambda c: c.result.score, reverse=True)
@@ -234,24 +277,38 @@ class SearchPlan:
                 seeds.append(c)
             if len(seeds) >= k:
                 break
-        # Each seed is matched once at full resolution; only the best one is refined.
-        best, best_box = None, None
-        for seed in seeds:
-            local = self._local_box(seed, box, seed.level)
-            cand = self.evaluate(seed.heading, seed.scale, 0, local)
-            if cand is not None and cand.better_than(best, False):
-                best, best_box = cand, local
-        if best is None or not best.result.valid:
-            return best if best is not None else seeds[0]
-        return self._refine(best, best_box)
+        best = seeds[0]
+        if len(seeds) > 1:
+            # Distinct coarse peaks are told apart one level finer, in tight boxes.
+            lv = max(level - 1, 0)
+            g = 2**lv
+            fbox = (box[0] // g, box[1] // g, box[2] // g, box[3] // g) if lv else box
+            scored = [(self.evaluate(c.heading, c.scale, lv, fbox, around=c), c) for c in seeds]
+            scored = [(e, c) for e, c in scored if e is not None]
+            if scored:
+                best = max(scored, key=lambda ec: ec[0].result.score if ec[0].result.valid else -1)[
+                    1
+                ]
+        best = self._refine(best, lbox, level)
+        # The position at full resolution, at the refined heading and scale, over the whole
+        # window (so that its PSR means what an unsearched fix's does); without a prior over
+        # RELOCALIZE_FINAL_PX around the coarse position.
+        if self.prior is None:
+            final = self.evaluate(
+                best.heading, best.scale, 0, box, around=best, grow=RELOCALIZE_FINAL_PX
+            )
+        else:
+            final = self.evaluate(best.heading, best.scale, 0, box)
+        return final if final is not None and final.result.valid else best
 
-    def _refine(self, best: Candidate, local) -> Candidate:
+    def _refine(self, best: Candidate, lbox, level: int) -> Candidate:
+        """Heading, then scale, by halving steps on the coarse level, in tight boxes."""
         h, s = best.heading, best.scale
 
         def improve(values: list[tuple[float, float]]) -> None:
             nonlocal best, h, s
             for hh, ss in values:
-                c = self.evaluate(hh, ss, 0, local)
+                c = self.evaluate(hh, ss, level, lbox, around=best)
                 if c is not None and c.better_than(best, False):
                     best, h, s = c, hh, ss
 
@@ -272,10 +329,8 @@ class SearchPlan:
             sigma, measured = cand.heading_sigma, True
         elif searched and cand.result.valid:
             conf = max(float(cand.result.confidence), 1e-3)
-            sigma, measured = (
-                math.hypot(HEADING_SIGMA_SCALE_DEG / conf, HEADING_SIGMA_FLOOR_DEG),
-                True,
-            )
+            spread = HEADING_SIGMA_SCALE_DEG * conf**-HEADING_SIGMA_POWER
+            sigma, measured = min(math.hypot(spread, HEADING_SIGMA_FLOOR_DEG), 180.0), True
         else:
             sigma, measured = (self.sigma_h if self.heading_known else 180.0), False
         return {

@@ -82,9 +82,9 @@ class LocateParams:
     scale_step: float = 0.08
     """Spacing of the coarse scale grid in log-scale (about 8 %)."""
     max_scales: int = 5
-    min_coarse_px: int = 40
+    min_coarse_px: int = 32
     """A coarse pyramid level keeps the template's smaller side at least this many pixels."""
-    max_level: int = 3
+    max_level: int = 2
     relocalize_candidates: int = 3
     """Coarse peaks refined at full resolution when the whole reference is searched."""
 
