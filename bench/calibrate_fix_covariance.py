@@ -100,20 +100,8 @@ def report(title, rows):
         print(f"{spec:<24}{n:>6}{v:>6}{pos:>16.1%}{hd:>16.1%}{w15:>19.1%}")
 
 
-def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--fit-seeds", type=int, nargs="*", default=[1, 2])
-    ap.add_argument("--check-seeds", type=int, nargs="*", default=[3, 4, 5])
-    ap.add_argument("--stride", type=int, default=20)
-    ap.add_argument("--heading-std", type=float, default=10.0)
-    ap.add_argument("--naip", type=int, default=40, help="NAIP frames to check on (0: none)")
-    args = ap.parse_args(argv)
-    cv2.setNumThreads(1)
-    pipes = {s: Pipeline.from_spec(s) for s in SPECS}
-    kw = {"stride": args.stride, "heading_std": args.heading_std}
-    fit = [r for s in args.fit_seeds for r in collect(pipes, synthetic_cases(s, **kw))]
-    report(f"fit data: synthetic seeds {args.fit_seeds} (current constants)", fit)
-
+def fit_constants(args, pipes, fit) -> None:
+    """Print the ML constants of the models fitted on ``fit`` (and NAIP same-date seed 1)."""
     go = [x for x in fit if x["valid"] and x["spec"] == SPECS[0]]
     e_px = np.array([np.hypot(*x["err"]) / x["gsd"] for x in go])
     conf = np.array([x["conf"] for x in go])
@@ -141,6 +129,28 @@ def main(argv=None):
             ratio = [float(x["err"] @ x["err"]) / (2 * x["cov"][0, 0] / g0**2) for x in sf]
             print(f"sift (NAIP same-date seed 1): {len(sf)} valid fixes; fit gain "
                   f"{math.sqrt(float(np.mean(ratio))):.3g} (now {g0})")  # fmt: skip
+            r0 = SiftMatcher.rotation_sigma_gain
+            hr = [(x["herr"] / (x["hsig"] / r0)) ** 2 for x in sf]
+            print(f"sift rotation: fit rotation_sigma_gain {math.sqrt(float(np.mean(hr))):.3g} "
+                  f"(now {r0})")  # fmt: skip
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--fit-seeds", type=int, nargs="*", default=[1, 2])
+    ap.add_argument("--check-seeds", type=int, nargs="*", default=[3, 4, 5])
+    ap.add_argument("--stride", type=int, default=20)
+    ap.add_argument("--heading-std", type=float, default=10.0)
+    ap.add_argument("--naip", type=int, default=40, help="NAIP frames to check on (0: none)")
+    args = ap.parse_args(argv)
+    cv2.setNumThreads(1)
+    pipes = {s: Pipeline.from_spec(s) for s in SPECS}
+    kw = {"stride": args.stride, "heading_std": args.heading_std}
+    fit = [r for s in args.fit_seeds for r in collect(pipes, synthetic_cases(s, **kw))]
+    report(f"fit data: synthetic seeds {args.fit_seeds} (current constants)", fit)
+
+    if fit:
+        fit_constants(args, pipes, fit)
     check = [r for s in args.check_seeds for r in collect(pipes, synthetic_cases(s, **kw))]
     report(f"held out: synthetic seeds {args.check_seeds}", check)
     if args.naip and data_dir() is not None:

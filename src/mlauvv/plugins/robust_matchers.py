@@ -216,6 +216,7 @@ class _FeatureMatcher(Algorithm):
     # ``sigma_gain^2 * residual^2 * (1 / n + d^2 / sum r^2)``, floored at ``sigma_floor_px``.
     sigma_gain = 0.375
     sigma_floor_px = 0.2
+    rotation_sigma_gain = 1.0
 
     def __init__(
         self,
@@ -322,7 +323,7 @@ class _FeatureMatcher(Algorithm):
             extras={
                 "affine": a.tolist(),
                 "rotation_deg": rotation,
-                "rotation_sigma_deg": ang_sigma * self.sigma_gain,
+                "rotation_sigma_deg": max(ang_sigma * self.rotation_sigma_gain, 0.05),
                 "scale": scale,
                 "inliers": n_in,
                 "matches": len(good),

@@ -289,7 +289,10 @@ class SearchPlan:
                 best = max(scored, key=lambda ec: ec[0].result.score if ec[0].result.valid else -1)[
                     1
                 ]
-        best = self._refine(best, lbox, level)
+        rl = max(level - self.p.refine_levels_finer, 0)
+        g = 2**rl
+        rbox = (box[0] // g, box[1] // g, box[2] // g, box[3] // g) if rl else box
+        best = self._refine(best, rbox, rl)
         # The position at full resolution, at the refined heading and scale, over the whole
         # window (so that its PSR means what an unsearched fix's does); without a prior over
         # RELOCALIZE_FINAL_PX around the coarse position.

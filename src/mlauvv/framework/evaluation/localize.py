@@ -82,9 +82,11 @@ class LocateParams:
     scale_step: float = 0.08
     """Spacing of the coarse scale grid in log-scale (about 8 %)."""
     max_scales: int = 5
-    min_coarse_px: int = 32
+    min_coarse_px: int = 40
     """A coarse pyramid level keeps the template's smaller side at least this many pixels."""
     max_level: int = 2
+    refine_levels_finer: int = 0
+    """Heading and scale are refined this many pyramid levels finer than the coarse grid."""
     relocalize_candidates: int = 3
     """Coarse peaks refined at full resolution when the whole reference is searched."""
 
