@@ -88,9 +88,9 @@ class GradientOrientationMatcher(Algorithm):
     # Calibrated with bench/calibrate_fix_covariance.py on synthetic seeds 1-2 over *all* valid
     # fixes (gross mismatches included, they are what a low PSR means):
     # sigma_px = hypot(sigma_scale_px * PSR ** -sigma_power, sigma_floor_px).
-    sigma_scale_px = 1.1e4
-    sigma_power = 4.0
-    sigma_floor_px = 1.2
+    sigma_scale_px = 1.16e3
+    sigma_power = 2.0
+    sigma_floor_px = 0.3  # fitted 0.01; kept at the sub-pixel peak's precision
 
     def __init__(
         self, *, saturation: float = 0.25, exclude_radius: int = 5, min_energy: float = 1e-3
@@ -214,9 +214,9 @@ class _FeatureMatcher(Algorithm):
     # Calibrated with bench/calibrate_fix_covariance.py (NAIP same-date seed 1: the feature
     # matchers rarely match across dates): the position variance is
     # ``sigma_gain^2 * residual^2 * (1 / n + d^2 / sum r^2)``, floored at ``sigma_floor_px``.
-    sigma_gain = 0.375
+    sigma_gain = 0.123
     sigma_floor_px = 0.2
-    rotation_sigma_gain = 1.0
+    rotation_sigma_gain = 0.73
 
     def __init__(
         self,

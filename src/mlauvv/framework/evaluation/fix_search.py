@@ -39,9 +39,9 @@ if TYPE_CHECKING:
     from mlauvv.framework.evaluation.pipeline import Pipeline
     from mlauvv.plugins.matchers import MatchResult
 
-HEADING_SIGMA_SCALE_DEG = 250.0
-HEADING_SIGMA_POWER = 3.5
-HEADING_SIGMA_FLOOR_DEG = 1.2
+HEADING_SIGMA_SCALE_DEG = 32.7
+HEADING_SIGMA_POWER = 1.25
+HEADING_SIGMA_FLOOR_DEG = 1.0
 """Searched heading 1-sigma = hypot(scale * PSR ** -power, floor) degrees; calibrated on
 synthetic seeds 1-2 with ``bench/calibrate_fix_covariance.py``."""
 
