@@ -250,7 +250,3 @@ class PhaseMatcher(_SurfaceMatcher):
 def mlauvv_register(registrar) -> None:
     registrar.add("matchers", "ncc", NccMatcher, "normalised cross-correlation (TM_CCOEFF_NORMED)")
     registrar.add("matchers", "phase", PhaseMatcher, "phase correlation (whitened cross-power)")
-    # The gray-input robust matchers live in their own module, registered through this hook.
-    from mlauvv.plugins import robust_matchers
-
-    robust_matchers.register(registrar)

@@ -35,6 +35,7 @@ import numpy as np
 
 from mlauvv.errors import ConfigError
 from mlauvv.framework.core.base import Algorithm
+from mlauvv.framework.core.hookspecs import hookimpl
 from mlauvv.plugins.matchers import MatchResult, _check_inputs, _peak_stats
 
 _EPS = 1e-12
@@ -51,8 +52,7 @@ def orientation_field(
     g = image.astype(np.float32, copy=False)
     gx = cv2.Sobel(g, cv2.CV_32F, 1, 0, ksize=3)
     gy = cv2.Sobel(g, cv2.CV_32F, 0, 1, ksize=3)
-    m2 = cv2.magnitude(gx, gy)
-    m2 *= m2
+    m2 = gx * gx + gy * gy
     keep = None
     if mask is not None:
         keep = cv2.erode(mask.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
@@ -166,12 +166,12 @@ class GradientOrientationMatcher(Algorithm):
                 "constant search region (no texture in the reference window): orientation undefined"
             )
         # Two one-channel correlations are ~4x cheaper in OpenCV than one two-channel one.
-        surface = cv2.matchTemplate(re_s, re_t, cv2.TM_CCORR)
-        surface += cv2.matchTemplate(im_s, im_t, cv2.TM_CCORR)
+        surface = np.asarray(cv2.matchTemplate(re_s, re_t, cv2.TM_CCORR), np.float32)
+        surface = surface + np.asarray(cv2.matchTemplate(im_s, im_t, cv2.TM_CCORR), np.float32)
         h, w = t.shape
         den = np.sqrt(np.maximum(_box_sums(ii, h, w), 0.0) * t_energy).astype(np.float32)
         floor = np.float32(1e-6 * math.sqrt(t_energy * s_energy / n_s * h * w) + _EPS)
-        surface /= np.maximum(den, floor)
+        surface = surface / np.maximum(den, floor)
         st = _peak_stats(surface, None, int(self.exclude_radius))
         psr = st["psr"]
         sigma = math.hypot(
@@ -293,8 +293,8 @@ class _FeatureMatcher(Algorithm):
             return invalid(
                 f"too few distinctive feature matches ({len(good)} < {self.min_inliers})"
             )
-        src = np.float32([kt[g.queryIdx].pt for g in good])
-        dst = np.float32([ks[g.trainIdx].pt for g in good])
+        src = np.array([kt[g.queryIdx].pt for g in good], np.float32)
+        dst = np.array([ks[g.trainIdx].pt for g in good], np.float32)
         a, inl = cv2.estimateAffinePartial2D(
             src, dst, method=cv2.RANSAC, ransacReprojThreshold=float(self.ransac_px),
             maxIters=2000, confidence=0.995, refineIters=10,
@@ -373,8 +373,8 @@ class OrbMatcher(_FeatureMatcher):
         )
 
 
-def register(registrar) -> None:
-    """Add the robust matchers (called from :mod:`mlauvv.plugins.matchers`' hook)."""
+@hookimpl
+def mlauvv_register(registrar) -> None:
     registrar.add(
         "matchers", "gradorient", GradientOrientationMatcher,
         "doubled-angle gradient orientation correlation (gray input; contrast-reversal robust)",

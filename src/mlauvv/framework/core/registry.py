@@ -259,6 +259,7 @@ BUILTIN_PLUGIN_MODULES: tuple[str, ...] = (
     "mlauvv.plugins.edges",
     "mlauvv.plugins.neural_edges",
     "mlauvv.plugins.matchers",
+    "mlauvv.plugins.robust_matchers",
     "mlauvv.plugins.fusion",
     "mlauvv.plugins.vo",
     "mlauvv.plugins.landing",

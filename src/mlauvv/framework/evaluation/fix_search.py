@@ -26,7 +26,7 @@ import cv2
 import numpy as np
 
 from mlauvv.framework.core.geometry import north_up_matrix, warp_north_up
-from mlauvv.framework.evaluation.localize import (
+from mlauvv.framework.evaluation.warping import (
     edge_map,
     frame_gsd,
     reference_edges,
@@ -150,8 +150,8 @@ class SearchPlan:
         matcher = self.pipeline.matcher
         if self.uses_mask:
             b = self.p.border_px
-            mask = cv2.erode(valid.astype(np.uint8), np.ones((2 * b + 1, 2 * b + 1), np.uint8))
-            mask = mask > 0
+            eroded = cv2.erode(valid.astype(np.uint8), np.ones((2 * b + 1, 2 * b + 1), np.uint8))
+            mask: np.ndarray | None = np.asarray(eroded) > 0
         else:
             mask = valid if self.p.use_mask else None
         if search_image is None:
@@ -283,12 +283,11 @@ class SearchPlan:
             lv = max(level - 1, 0)
             g = 2**lv
             fbox = (box[0] // g, box[1] // g, box[2] // g, box[3] // g) if lv else box
-            scored = [(self.evaluate(c.heading, c.scale, lv, fbox, around=c), c) for c in seeds]
-            scored = [(e, c) for e, c in scored if e is not None]
-            if scored:
-                best = max(scored, key=lambda ec: ec[0].result.score if ec[0].result.valid else -1)[
-                    1
-                ]
+            top = -math.inf
+            for c in seeds:
+                e = self.evaluate(c.heading, c.scale, lv, fbox, around=c)
+                if e is not None and e.result.valid and e.result.score > top:
+                    best, top = c, e.result.score
         rl = max(level - self.p.refine_levels_finer, 0)
         g = 2**rl
         rbox = (box[0] // g, box[1] // g, box[2] // g, box[3] // g) if rl else box
