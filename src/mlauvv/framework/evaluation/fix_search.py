@@ -138,7 +138,7 @@ class SearchPlan:
         return matcher.crop_prepared(prepared, box)
 
     def evaluate_template(
-        self, tmpl, valid, pp, search_image, box, t0=None, *, level=0, heading=None, scale=1.0
+        self, tmpl, valid, pp, search_image, box, *, level=0, heading=None, scale=1.0
     ) -> Candidate | None:
         """Match one template in ``box`` (of ``level``); None if it does not fit the box."""
         heading = self.heading0 if heading is None else heading
