@@ -50,9 +50,6 @@ def data_dir() -> Path | None:
     for cand in ([Path(env)] if env else []) + [here.parent / "shared" / "data"]:
         if (cand / "naip" / NAIP_OLD).is_file():
             return cand
-    for cand in (Path("/work/shared/data"),):
-        if (cand / "naip" / NAIP_OLD).is_file():
-            return cand
     return None
 
 
