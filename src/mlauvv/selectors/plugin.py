@@ -42,3 +42,27 @@ def mlauvv_register(registrar) -> None:
         "mlauvv.selectors.baselines:RandomSelector",
         "uniformly random pipeline per frame",
     )
+    registrar.add(
+        "selectors",
+        "pairwise-rf",
+        "mlauvv.selectors.costsensitive:PairwiseRFSelector",
+        "pairwise cost-sensitive random forests (SATzilla 2011, AutoFolio default)",
+    )
+    registrar.add(
+        "selectors",
+        "regression-rf",
+        "mlauvv.selectors.costsensitive:RegressionRFSelector",
+        "random-forest regression of every candidate's log or raw cost",
+    )
+    registrar.add(
+        "selectors",
+        "knn",
+        "mlauvv.selectors.costsensitive:KNNSelector",
+        "cost-sensitive k nearest neighbours (ISAC-like)",
+    )
+    registrar.add(
+        "selectors",
+        "auto",
+        "mlauvv.selectors.auto:AutoSelector",
+        "picks the approach per scenario by out-of-sample cost on the training data",
+    )

@@ -1,0 +1,357 @@
+"""The field's cost-sensitive selectors: pairwise RF (SATzilla'11), per-algorithm RF, k-NN.
+
+All learn from the training costs ``(n, k)`` of the ``k`` candidates (``uses_costs``), not only
+from the best label, because what matters is how much a wrong choice costs:
+
+* ``pairwise-rf``: one random-forest classifier per pair of candidates, "which of the two is
+  cheaper", each instance weighted by the cost difference (SATzilla 2011, AutoFolio's
+  default); the candidate with most votes wins (soft votes break ties);
+* ``regression-rf``: one random-forest regressor per candidate on ``log10`` cost (or the raw
+  cost), the predicted cheapest wins;
+* ``knn``: standardised features, the ``n_neighbors`` nearest training instances, the candidate
+  with the least mean cost over them wins (ISAC-like, without the clustering step).
+
+With ``tune=True`` each chooses its hyperparameter from a small grid (``GRID``) by inner
+cross-validation on its training data (``inner_folds`` folds, the mean cost of the choices);
+the outer test fold is never seen. Forests are stored as JSON tree arrays (:mod:`forest`).
+"""
+
+from __future__ import annotations
+
+from itertools import combinations
+from typing import Any, ClassVar
+
+import numpy as np
+from sklearn.ensemble import RandomForestClassifier, RandomForestRegressor
+from sklearn.model_selection import KFold
+
+from mlauvv.errors import InputError, ModelFileError
+from mlauvv.selectors.base import SelectorBase, resolve_seed, state_array, state_list
+from mlauvv.selectors.forest import forest_arrays, forest_from_json, forest_predict
+
+
+def check_costs(costs: Any, n: int, candidates: Any, who: str) -> tuple[np.ndarray, np.ndarray]:
+    if costs is None or candidates is None:
+        raise InputError(f"{who}: fit needs costs=(n, k) and candidates=(k,) (it is cost-sensitive)")
+    cand = np.asarray([str(c) for c in candidates])
+    c = np.asarray(costs, dtype=np.float64)
+    if c.shape != (n, cand.size) or not np.all(np.isfinite(c)) or cand.size < 1:
+        raise InputError(f"{who}: costs must be finite of shape ({n}, {cand.size}), got {c.shape}")
+    return c, cand
+
+
+def choice_cost(sel: Any, X: np.ndarray, costs: np.ndarray, cand: np.ndarray) -> float:
+    col = {a: j for j, a in enumerate(cand)}
+    pred = [col[str(p)] for p in sel.predict(X)]
+    return float(costs[np.arange(len(pred)), pred].sum())
+
+
+def inner_cv_cost(make, X, y, costs, cand, folds: int, seed: int) -> float:
+    """Total cost of ``make()``'s choices over ``folds`` inner folds of the training data."""
+    folds = max(2, min(folds, X.shape[0]))
+    total = 0.0
+    for a, b in KFold(folds, shuffle=True, random_state=seed).split(X):
+        sel = make().fit(X[a], y[a], costs=costs[a], candidates=cand)
+        total += choice_cost(sel, X[b], costs[b], cand)
+    return total
+
+
+class CostSelector(SelectorBase):
+    """Shared fit prologue, inner-CV tuning and state of the cost-sensitive selectors."""
+
+    uses_costs = True
+    GRID: ClassVar[list[dict[str, Any]]] = []
+
+    def fit(self, X: Any, y: Any, costs: Any = None, candidates: Any = None) -> CostSelector:
+        X, y = self._validate_fit(X, y)
+        c, cand = check_costs(costs, X.shape[0], candidates, self.registry_name)
+        self.classes_ = cand
+        self.chosen_params_ = {}
+        if self.tune and self.GRID and X.shape[0] >= 2 * self.inner_folds:
+            seed = resolve_seed(self.random_state)
+            scores = []
+            for g in self.GRID:
+                p = {**self.get_params(), **g, "tune": False}
+                scores.append(inner_cv_cost(lambda p=p: type(self)(**p), X, y, c, cand,
+                                            self.inner_folds, seed))  # fmt: skip
+            self.chosen_params_ = dict(self.GRID[int(np.argmin(scores))])
+        self._fit_costs(X, c, **self.chosen_params_)
+        return self
+
+    def _fit_costs(self, X: np.ndarray, costs: np.ndarray, **hp: Any) -> None:
+        raise NotImplementedError  # pragma: no cover
+
+    def _hp(self, hp: dict[str, Any], name: str) -> Any:
+        return hp.get(name, getattr(self, name))
+
+    def _state_head(self) -> dict[str, Any]:
+        return {**self._base_state(), "chosen_params": dict(self.chosen_params_)}
+
+    def _set_head(self, state: dict[str, Any]) -> None:
+        self._set_base_state(state)
+        self.classes_ = np.asarray([str(c) for c in state_list(state, "classes")])
+        cp = state.get("chosen_params", {})
+        if not isinstance(cp, dict):
+            raise ModelFileError("model state: 'chosen_params' must be an object")
+        self.chosen_params_ = cp
+
+
+def _softmax_min(pred: np.ndarray, scale: float) -> np.ndarray:
+    """Probabilities favouring the least predicted cost; argmax == argmin(pred)."""
+    z = -(pred - pred.min(axis=1, keepdims=True)) / max(scale, 1e-12)
+    p = np.exp(z)
+    return p / p.sum(axis=1, keepdims=True)
+
+
+class PairwiseRFSelector(CostSelector):
+    """Pairwise cost-sensitive random-forest classification (SATzilla 2011)."""
+
+    registry_name = "pairwise-rf"
+    GRID: ClassVar[list[dict[str, Any]]] = [{"max_features": "sqrt"}, {"max_features": 0.5}]
+
+    def __init__(
+        self,
+        *,
+        n_estimators: int = 40,
+        max_features: str | float = "sqrt",
+        min_samples_leaf: int = 1,
+        tune: bool = True,
+        inner_folds: int = 3,
+        random_state: int | np.random.Generator | None = 0,
+    ) -> None:
+        self.n_estimators = n_estimators
+        self.max_features = max_features
+        self.min_samples_leaf = min_samples_leaf
+        self.tune = tune
+        self.inner_folds = inner_folds
+        self.random_state = random_state
+
+    def _fit_costs(self, X: np.ndarray, costs: np.ndarray, **hp: Any) -> None:
+        seed = resolve_seed(self.random_state)
+        self.pairs_, self.forests_, self.constant_ = [], [], []
+        for a, b in combinations(range(costs.shape[1]), 2):
+            diff = costs[:, a] - costs[:, b]
+            keep = np.abs(diff) > 0
+            label = (diff[keep] < 0).astype(np.int64)  # 1: a is cheaper
+            self.pairs_.append((a, b))
+            if label.size == 0 or label.min() == label.max():
+                # One side always wins (or they always tie): a fixed vote, no forest.
+                self.constant_.append(float(label[0]) if label.size else 0.5)
+                self.forests_.append(None)
+                continue
+            rf = RandomForestClassifier(
+                n_estimators=int(self.n_estimators),
+                max_features=self._hp(hp, "max_features"),
+                min_samples_leaf=int(self.min_samples_leaf),
+                random_state=seed + a * 1009 + b,
+                n_jobs=1,
+            ).fit(X[keep], label, sample_weight=np.abs(diff[keep]))
+            self.forests_.append(forest_arrays(rf))
+            self.constant_.append(float("nan"))
+
+    def _pair_probs(self, X: np.ndarray) -> np.ndarray:
+        out = np.empty((X.shape[0], len(self.pairs_)))
+        for q, trees in enumerate(self.forests_):
+            out[:, q] = self.constant_[q] if trees is None else forest_predict(trees, X)[:, 1]
+        return out
+
+    def predict_proba(self, X: Any) -> np.ndarray:
+        X = self._validate_predict(X)
+        pa = self._pair_probs(X)
+        k = len(self.classes_)
+        votes, soft = np.zeros((X.shape[0], k)), np.zeros((X.shape[0], k))
+        for q, (a, b) in enumerate(self.pairs_):
+            win_a = pa[:, q] > 0.5
+            votes[:, a] += win_a
+            votes[:, b] += ~win_a
+            soft[:, a] += pa[:, q]
+            soft[:, b] += 1 - pa[:, q]
+        if k == 1:
+            return np.ones((X.shape[0], 1))
+        # Hard votes decide (SATzilla); soft votes, scaled below one vote, break ties.
+        score = votes + soft / (k * k)
+        return score / score.sum(axis=1, keepdims=True)
+
+    def _get_state(self) -> dict[str, Any]:
+        return {
+            **self._state_head(),
+            "pairs": [list(p) for p in self.pairs_],
+            "constant": [None if np.isnan(c) else c for c in self.constant_],
+            "forests": [None if f is None else [t.to_json() for t in f] for f in self.forests_],
+        }
+
+    @classmethod
+    def _from_state(cls, params: dict[str, Any], state: dict[str, Any]) -> PairwiseRFSelector:
+        sel = cls(**params)
+        sel._set_head(state)
+        k, d = len(sel.classes_), sel.n_features_in_
+        want = [list(p) for p in combinations(range(k), 2)]
+        if state.get("pairs") != want:
+            raise ModelFileError("model state: pairwise-rf 'pairs' do not match its classes")
+        consts, forests = state.get("constant"), state.get("forests")
+        if not (isinstance(consts, list) and isinstance(forests, list)) or not (
+            len(consts) == len(forests) == len(want)
+        ):
+            raise ModelFileError("model state: pairwise-rf needs one forest or constant per pair")
+        sel.pairs_ = [tuple(p) for p in want]
+        sel.forests_, sel.constant_ = [], []
+        for c, f in zip(consts, forests, strict=True):
+            if f is None:
+                if not isinstance(c, int | float) or not 0 <= c <= 1:
+                    raise ModelFileError("model state: pairwise-rf constant vote must be in [0, 1]")
+                sel.forests_.append(None)
+                sel.constant_.append(float(c))
+            else:
+                sel.forests_.append(forest_from_json(f, d, 2))
+                sel.constant_.append(float("nan"))
+        return sel
+
+
+class RegressionRFSelector(CostSelector):
+    """One random-forest regressor per candidate on its (log10) cost; the least predicted wins."""
+
+    registry_name = "regression-rf"
+    GRID: ClassVar[list[dict[str, Any]]] = [{"target": "log"}, {"target": "raw"}]
+
+    def __init__(
+        self,
+        *,
+        n_estimators: int = 60,
+        target: str = "log",
+        max_features: str | float = 0.5,
+        min_samples_leaf: int = 2,
+        tune: bool = True,
+        inner_folds: int = 3,
+        random_state: int | np.random.Generator | None = 0,
+    ) -> None:
+        self.n_estimators = n_estimators
+        self.target = target
+        self.max_features = max_features
+        self.min_samples_leaf = min_samples_leaf
+        self.tune = tune
+        self.inner_folds = inner_folds
+        self.random_state = random_state
+
+    def _transform(self, costs: np.ndarray, target: str) -> np.ndarray:
+        if target == "log":
+            # Shifted so that quality scenarios (costs may be <= 0) stay defined.
+            return np.log10(costs - self.shift_ + 1.0)
+        if target == "raw":
+            return costs
+        raise InputError(f"regression-rf: target must be 'log' or 'raw', got {target!r}")
+
+    def _fit_costs(self, X: np.ndarray, costs: np.ndarray, **hp: Any) -> None:
+        seed = resolve_seed(self.random_state)
+        self.target_ = self._hp(hp, "target")
+        self.shift_ = float(min(costs.min(), 0.0))
+        Y = self._transform(costs, self.target_)
+        self.scale_ = float(np.std(Y)) or 1.0
+        self.forests_ = []
+        for j in range(costs.shape[1]):
+            rf = RandomForestRegressor(
+                n_estimators=int(self.n_estimators),
+                max_features=self.max_features,
+                min_samples_leaf=int(self.min_samples_leaf),
+                random_state=seed + j,
+                n_jobs=1,
+            ).fit(X, Y[:, j])
+            self.forests_.append(forest_arrays(rf))
+
+    def predict_costs(self, X: Any) -> np.ndarray:
+        """Predicted (transformed) cost of each candidate, ``(n, k)``."""
+        X = self._validate_predict(X)
+        return np.column_stack([forest_predict(f, X)[:, 0] for f in self.forests_])
+
+    def predict_proba(self, X: Any) -> np.ndarray:
+        return _softmax_min(self.predict_costs(X), 0.1 * self.scale_)
+
+    def _get_state(self) -> dict[str, Any]:
+        return {
+            **self._state_head(),
+            "target": self.target_,
+            "shift": self.shift_,
+            "scale": self.scale_,
+            "forests": [[t.to_json() for t in f] for f in self.forests_],
+        }
+
+    @classmethod
+    def _from_state(cls, params: dict[str, Any], state: dict[str, Any]) -> RegressionRFSelector:
+        sel = cls(**params)
+        sel._set_head(state)
+        if state.get("target") not in ("log", "raw"):
+            raise ModelFileError("model state: regression-rf 'target' must be 'log' or 'raw'")
+        sel.target_ = state["target"]
+        sel.shift_ = float(state_array(state, "shift", ndim=0))
+        sel.scale_ = float(state_array(state, "scale", ndim=0))
+        forests = state.get("forests")
+        if not isinstance(forests, list) or len(forests) != len(sel.classes_):
+            raise ModelFileError("model state: regression-rf needs one forest per class")
+        sel.forests_ = [forest_from_json(f, sel.n_features_in_, 1) for f in forests]
+        return sel
+
+
+class KNNSelector(CostSelector):
+    """Cost-sensitive k nearest neighbours on standardised features (ISAC-like)."""
+
+    registry_name = "knn"
+    GRID: ClassVar[list[dict[str, Any]]] = [{"n_neighbors": k} for k in (3, 8, 20)]
+
+    def __init__(
+        self,
+        *,
+        n_neighbors: int = 8,
+        tune: bool = True,
+        inner_folds: int = 3,
+        random_state: int | np.random.Generator | None = 0,
+    ) -> None:
+        self.n_neighbors = n_neighbors
+        self.tune = tune
+        self.inner_folds = inner_folds
+        self.random_state = random_state
+
+    def _fit_costs(self, X: np.ndarray, costs: np.ndarray, **hp: Any) -> None:
+        self.k_ = max(1, min(int(self._hp(hp, "n_neighbors")), X.shape[0]))
+        self.mean_ = X.mean(axis=0)
+        sd = X.std(axis=0)
+        self.std_ = np.where(sd > 0, sd, 1.0)
+        self.Z_ = (X - self.mean_) / self.std_
+        # log costs: a neighbour's timeout should not drown every other neighbour's runtime.
+        self.logc_ = np.log10(costs - min(costs.min(), 0.0) + 1.0)
+
+    def predict_proba(self, X: Any) -> np.ndarray:
+        X = self._validate_predict(X)
+        Z = (X - self.mean_) / self.std_
+        d2 = ((Z[:, None, :] - self.Z_[None, :, :]) ** 2).sum(axis=2)
+        nn = np.argsort(d2, axis=1, kind="stable")[:, : self.k_]
+        mean = self.logc_[nn].mean(axis=1)
+        return _softmax_min(mean, 0.05)
+
+    def _get_state(self) -> dict[str, Any]:
+        return {
+            **self._state_head(),
+            "k": int(self.k_),
+            "mean": self.mean_.tolist(),
+            "std": self.std_.tolist(),
+            "Z": self.Z_.tolist(),
+            "logc": self.logc_.tolist(),
+        }
+
+    @classmethod
+    def _from_state(cls, params: dict[str, Any], state: dict[str, Any]) -> KNNSelector:
+        sel = cls(**params)
+        sel._set_head(state)
+        d, k = sel.n_features_in_, len(sel.classes_)
+        sel.mean_ = state_array(state, "mean", ndim=1)
+        sel.std_ = state_array(state, "std", ndim=1)
+        sel.Z_ = state_array(state, "Z", ndim=2)
+        sel.logc_ = state_array(state, "logc", ndim=2)
+        n = sel.Z_.shape[0]
+        if sel.mean_.shape != (d,) or sel.std_.shape != (d,) or sel.Z_.shape[1] != d:
+            raise ModelFileError("model state: knn feature arrays disagree with n_features_in")
+        if sel.logc_.shape != (n, k) or np.any(sel.std_ <= 0):
+            raise ModelFileError("model state: knn cost table or scales are inconsistent")
+        kk = state.get("k")
+        if not isinstance(kk, int) or not 1 <= kk <= n:
+            raise ModelFileError(f"model state: knn 'k' must be in [1, {n}]")
+        sel.k_ = kk
+        return sel

@@ -1,0 +1,158 @@
+"""An algorithm-selection scenario: what ASlib folders and flight tables both become.
+
+``cost`` ``(n, k)`` is what a selector minimises: PAR10 for runtime scenarios (a run that is
+not ``ok`` or exceeds the cutoff costs 10 x cutoff), the performance itself for quality
+scenarios (negated where ``maximize``), the criteria cost for a flight. ``feature_cost``
+``(n,)`` is what computing the used feature steps costs per instance (runtime scenarios only);
+``presolved_cost`` ``(n,)`` is the cost at which a feature step already solved the instance
+(NaN where none did). ``folds`` ``(n,)`` are the cv.arff folds (1..F) or, for flights, one fold
+per flight.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from mlauvv.errors import ConfigError, DataError
+
+PAR_FACTOR = 10.0
+
+
+@dataclass
+class Scenario:
+    scenario_id: str
+    instances: list[str]
+    algorithms: list[str]
+    performance: np.ndarray
+    """``(n, k)`` the raw performance measure (mean over repetitions); NaN where missing."""
+    ok: np.ndarray
+    """``(n, k)`` bool: every repetition of the run had runstatus ``ok``."""
+    X: np.ndarray
+    """``(n, d)`` float64 features of the used steps; NaN where a value is missing."""
+    feature_names: list[str]
+    folds: np.ndarray
+    performance_type: str = "runtime"
+    measure: str = "runtime"
+    maximize: bool = False
+    cutoff: float | None = None
+    feature_cost: np.ndarray | None = None
+    presolved_cost: np.ndarray | None = None
+    used_steps: list[str] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)
+    cost: np.ndarray = field(init=False)
+
+    def __post_init__(self) -> None:
+        n, k = self.performance.shape
+        if self.ok.shape != (n, k) or self.X.shape[0] != n or self.folds.shape != (n,):
+            raise DataError(f"scenario {self.scenario_id}: inconsistent array shapes")
+        if self.performance_type not in ("runtime", "solution_quality"):
+            raise ConfigError(
+                f"scenario {self.scenario_id}: performance_type {self.performance_type!r} is not "
+                "runtime or solution_quality"
+            )
+        if self.feature_cost is None:
+            self.feature_cost = np.zeros(n)
+        if self.presolved_cost is None:
+            self.presolved_cost = np.full(n, np.nan)
+        self.cost = self._cost_matrix()
+
+    @property
+    def runtime(self) -> bool:
+        return self.performance_type == "runtime"
+
+    @property
+    def penalty(self) -> float:
+        """PAR10's charge for an unsolved instance (runtime scenarios)."""
+        return PAR_FACTOR * float(self.cutoff) if self.cutoff is not None else float("nan")
+
+    def _cost_matrix(self) -> np.ndarray:
+        perf = np.asarray(self.performance, dtype=np.float64)
+        if self.runtime:
+            if self.cutoff is None:
+                raise DataError(f"scenario {self.scenario_id}: a runtime scenario needs a cutoff")
+            # Recomputed from runstatus: some scenarios store a timeout as the cutoff, others as
+            # 10 x cutoff already; both become 10 x cutoff here, and so does a run over the cutoff.
+            solved = self.ok & np.isfinite(perf) & (perf <= self.cutoff)
+            return np.where(solved, perf, self.penalty)
+        cost = -perf if self.maximize else perf.copy()
+        bad = ~self.ok | ~np.isfinite(cost)
+        if bad.all():
+            raise DataError(f"scenario {self.scenario_id}: no successful run at all")
+        # A failed run of a quality scenario has no value; charged the worst value seen, so a
+        # selector cannot gain by picking algorithms that fail.
+        cost[bad] = np.max(cost[~bad])
+        return cost
+
+    def __len__(self) -> int:
+        return len(self.instances)
+
+    # -- what a choice costs ---------------------------------------------------------------
+    def charged(self, rows: np.ndarray, choice: np.ndarray, *, features: bool = True) -> np.ndarray:
+        """Cost of running algorithm column ``choice[i]`` on instance ``rows[i]``.
+
+        With ``features`` (a selector that needs features) a runtime scenario charges the
+        feature cost: feature time + runtime over the cutoff is a timeout, and an instance that
+        a feature step presolved costs that step's cumulative feature time.
+        """
+        rows, choice = np.asarray(rows), np.asarray(choice)
+        base = self.cost[rows, choice]
+        if not (features and self.runtime):
+            return base
+        fc = self.feature_cost[rows]
+        total = np.where(base < self.penalty, base + fc, self.penalty)
+        total = np.where(total > self.cutoff, self.penalty, total)
+        pre = self.presolved_cost[rows]
+        return np.where(np.isfinite(pre), np.where(pre <= self.cutoff, pre, self.penalty), total)
+
+    def solved(self, rows: np.ndarray, charged: np.ndarray) -> np.ndarray:
+        """Which charged costs are solved runs (runtime) -- all True for quality scenarios."""
+        if not self.runtime:
+            return np.ones(len(rows), dtype=bool)
+        return np.asarray(charged) < self.penalty
+
+    def subset(self, rows: np.ndarray) -> Scenario:
+        rows = np.asarray(rows)
+        return Scenario(
+            scenario_id=self.scenario_id, instances=[self.instances[i] for i in rows],
+            algorithms=list(self.algorithms), performance=self.performance[rows],
+            ok=self.ok[rows], X=self.X[rows], feature_names=list(self.feature_names),
+            folds=self.folds[rows], performance_type=self.performance_type, measure=self.measure,
+            maximize=self.maximize, cutoff=self.cutoff, feature_cost=self.feature_cost[rows],
+            presolved_cost=self.presolved_cost[rows], used_steps=list(self.used_steps),
+            notes=list(self.notes),
+        )  # fmt: skip
+
+    def summary(self) -> str:
+        kind = f"runtime, cutoff {self.cutoff:g}" if self.runtime else "solution quality"
+        return (
+            f"{self.scenario_id}: {len(self)} instances, {len(self.algorithms)} algorithms, "
+            f"{len(self.feature_names)} features ({kind}), {len(np.unique(self.folds))} folds"
+        )
+
+
+def scenario_from_selection(data, *, folds: np.ndarray, scenario_id: str = "flight") -> Scenario:
+    """A flight's :class:`~mlauvv.selectors.targets.SelectionData` as a quality scenario.
+
+    The criteria cost (error and time weights, an invalid fix charged the penalty) is the
+    performance; ``folds`` ``(n,)`` say which frames are judged together (one per flight, so
+    that frames of one flight are never on both sides).
+    """
+    if data.X is None:
+        raise DataError("a flight scenario needs features attached to its selection data")
+    folds = np.asarray(folds, dtype=np.int64)
+    if folds.shape != (len(data),):
+        raise DataError(f"flight scenario: {folds.shape} folds for {len(data)} frames")
+    return Scenario(
+        scenario_id=scenario_id,
+        instances=[str(f) for f in data.frames],
+        algorithms=list(data.pipelines),
+        performance=np.asarray(data.cost, dtype=np.float64),
+        ok=np.ones(data.cost.shape, dtype=bool),
+        X=np.asarray(data.X, dtype=np.float64),
+        feature_names=list(data.feature_names),
+        folds=folds,
+        performance_type="solution_quality",
+        measure=f"cost({data.criteria})",
+    )
