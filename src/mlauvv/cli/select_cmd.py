@@ -261,9 +261,15 @@ def _cv_hits(selector, train, y, k, seed, params) -> list[float]:
 
 @app.command("select-eval")
 def select_eval_command(
-    table: Path = TABLE_OPT,
-    selectors: str = typer.Option(
-        "mlp,bayes-net", "--selectors", help="Comma-separated selectors."
+    table: Path | None = typer.Option(None, "--table", help="Performance table CSV."),
+    aslib: Path | None = typer.Option(
+        None, "--aslib", help="ASlib scenario folder: evaluate over its cv.arff folds."
+    ),
+    flights: str | None = typer.Option(
+        None, "--flights", help="Tables T1.csv,T2.csv,...: one fold per flight."
+    ),
+    selectors: str | None = typer.Option(
+        None, "--selectors", help="Comma-separated selectors (default mlp,bayes-net for --table)."
     ),
     splits: str = typer.Option(
         "0.3,0.5,0.7", "--splits", help="Training shares (comma-separated)."
@@ -284,8 +290,21 @@ def select_eval_command(
     drop_incomplete: bool = DROP_OPT,
     json_out: Path | None = typer.Option(None, "--json", help="Also write the report as JSON."),
 ) -> None:
-    """The paper's Table 2 (hit ratios) and Table 3 (accumulated errors), with SBS/VBS/closed gap."""
+    """The paper's Tables 2 and 3 for a table; PAR10/closed gap over folds for --aslib/--flights."""
+    from mlauvv.cli.select_scenario import aslib_eval, flights_eval
     from mlauvv.selectors.evaluation import run_protocol
+
+    if sum(x is not None for x in (table, aslib, flights)) != 1:
+        raise ConfigError("select-eval: give exactly one of --table, --aslib, --flights")
+    if aslib is not None:
+        return aslib_eval(aslib, selectors, json_out)
+    kw = dict(
+        spec=spec, criteria=criteria, invalid_error=invalid_error, drop_incomplete=drop_incomplete
+    )
+    if flights is not None:
+        load = lambda p: load_data(p, features_table=None, flight=None, **kw)  # noqa: E731
+        return flights_eval(flights, selectors, json_out, load)
+    selectors = selectors or "mlp,bayes-net"
 
     try:
         split_list = [float(s) for s in splits.split(",") if s.strip()]
@@ -296,9 +315,6 @@ def select_eval_command(
         raise ConfigError(
             f"--selectors {selectors!r}: give at least one selector, e.g. mlp,bayes-net"
         )
-    kw = dict(
-        spec=spec, criteria=criteria, invalid_error=invalid_error, drop_incomplete=drop_incomplete
-    )
     data = load_data(table, features_table=features_table, flight=flight, **kw)
     vdata = None
     if val_table is not None:

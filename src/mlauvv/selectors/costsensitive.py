@@ -321,7 +321,8 @@ class KNNSelector(CostSelector):
     def predict_proba(self, X: Any) -> np.ndarray:
         X = self._validate_predict(X)
         Z = (X - self.mean_) / self.std_
-        d2 = ((Z[:, None, :] - self.Z_[None, :, :]) ** 2).sum(axis=2)
+        # |z|^2 + |t|^2 - 2 z.t: one matrix product instead of an (n, m, d) difference array.
+        d2 = (Z * Z).sum(1)[:, None] + (self.Z_ * self.Z_).sum(1)[None, :] - 2.0 * Z @ self.Z_.T
         nn = np.argsort(d2, axis=1, kind="stable")[:, : self.k_]
         mean = self.logc_[nn].mean(axis=1)
         return _softmax_min(mean, 0.05)

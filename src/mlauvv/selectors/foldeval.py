@@ -41,6 +41,8 @@ class SelectorScore:
     closed_gap: float
     seconds: float
     choices: dict[str, int] = field(default_factory=dict)
+    extras: dict[str, float] = field(default_factory=dict)
+    """Sum over instances of each of the scenario's extra measures (e.g. error_m)."""
 
     @property
     def par10(self) -> float:
@@ -62,6 +64,9 @@ class ScenarioReport:
     scores: list[SelectorScore]
     seconds: float
     feature_costs: bool
+    fixed: dict[str, float] = field(default_factory=dict)
+    """Mean cost of always running each algorithm."""
+    fixed_extras: dict[str, dict[str, float]] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
         doc = asdict(self)
@@ -73,6 +78,7 @@ class ScenarioReport:
                 "closed_gap": s.closed_gap,
                 "seconds": s.seconds,
                 "choices": s.choices,
+                **({"extras": s.extras} if s.extras else {}),
             }
             for s in self.scores
         }
@@ -171,6 +177,7 @@ def evaluate_scenario(
                 closed_gap=closed_gap(sbs_mean, vbs_mean, mean),
                 seconds=time.perf_counter() - t0,
                 choices={scen.algorithms[j]: int(c) for j, c in zip(names, counts, strict=True)},
+                extras={k: float(v[all_rows, chosen].sum()) for k, v in scen.extras.items()},
             )
         )
     return ScenarioReport(
@@ -179,4 +186,9 @@ def evaluate_scenario(
         sbs_solved=int(scen.solved(all_rows, sbs_cost).sum()), vbs_cost=vbs_mean,
         vbs_solved=int(scen.solved(all_rows, vbs_cost).sum()), scores=scores,
         seconds=time.perf_counter() - t_all, feature_costs=feature_costs,
+        fixed={a: float(scen.cost[:, j].mean()) for j, a in enumerate(scen.algorithms)},
+        fixed_extras={
+            k: {a: float(v[:, j].sum()) for j, a in enumerate(scen.algorithms)}
+            for k, v in scen.extras.items()
+        },
     )  # fmt: skip

@@ -41,6 +41,8 @@ class Scenario:
     presolved_cost: np.ndarray | None = None
     used_steps: list[str] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)
+    extras: dict[str, np.ndarray] = field(default_factory=dict)
+    """Other ``(n, k)`` measures reported beside the cost (a flight's error_m, runtime_ms)."""
     cost: np.ndarray = field(init=False)
 
     def __post_init__(self) -> None:
@@ -121,7 +123,7 @@ class Scenario:
             folds=self.folds[rows], performance_type=self.performance_type, measure=self.measure,
             maximize=self.maximize, cutoff=self.cutoff, feature_cost=self.feature_cost[rows],
             presolved_cost=self.presolved_cost[rows], used_steps=list(self.used_steps),
-            notes=list(self.notes),
+            notes=list(self.notes), extras={k: v[rows] for k, v in self.extras.items()},
         )  # fmt: skip
 
     def summary(self) -> str:
@@ -155,4 +157,47 @@ def scenario_from_selection(data, *, folds: np.ndarray, scenario_id: str = "flig
         folds=folds,
         performance_type="solution_quality",
         measure=f"cost({data.criteria})",
+        extras={
+            "error_m": np.asarray(data.error_filled, dtype=np.float64),
+            "runtime_ms": np.nan_to_num(np.asarray(data.runtime, dtype=np.float64), nan=0.0),
+        },
+    )
+
+
+def flights_scenario(datas, names, *, scenario_id: str = "flights") -> Scenario:
+    """Several flights' selection data as one scenario with one fold per flight.
+
+    Pipelines and feature names must agree; one penalty for an invalid fix (the largest of the
+    flights' own) is charged in all of them, so the same failure costs the same everywhere.
+    """
+    from dataclasses import replace
+
+    if len(datas) < 2 or len(datas) != len(names):
+        raise DataError("a multi-flight scenario needs at least 2 flights, each with a name")
+    first = datas[0]
+    for d, nm in zip(datas, names, strict=True):
+        if tuple(d.pipelines) != tuple(first.pipelines):
+            raise DataError(
+                f"flight {nm}: pipelines {list(d.pipelines)} differ from {list(first.pipelines)}"
+            )
+        if d.X is None or tuple(d.feature_names) != tuple(first.feature_names):
+            raise DataError(f"flight {nm}: features missing or named differently")
+    pen = max(float(d.criteria.invalid_error_m) for d in datas)
+    datas = [d.recost(replace(d.criteria, invalid_error_m=pen)) for d in datas]
+    parts = [
+        scenario_from_selection(d, folds=np.full(len(d), i + 1), scenario_id=nm)
+        for i, (d, nm) in enumerate(zip(datas, names, strict=True))
+    ]
+    return Scenario(
+        scenario_id=scenario_id,
+        instances=[f"{nm}:{s}" for p, nm in zip(parts, names, strict=True) for s in p.instances],
+        algorithms=list(first.pipelines),
+        performance=np.vstack([p.performance for p in parts]),
+        ok=np.vstack([p.ok for p in parts]),
+        X=np.vstack([p.X for p in parts]),
+        feature_names=list(first.feature_names),
+        folds=np.concatenate([p.folds for p in parts]),
+        performance_type="solution_quality",
+        measure=parts[0].measure,
+        extras={k: np.vstack([p.extras[k] for p in parts]) for k in parts[0].extras},
     )
