@@ -67,12 +67,12 @@ def test_quality_scenario_maximize(tmp_path):
         "feature_steps: {all: [f1, f2, f3]}\n"
     )
     head = RUNS_HEAD.replace("runtime NUMERIC", "accuracy NUMERIC")
-    runs = [r.replace(",timeout", ",ok") for r in RUNS]
+    runs = [r.replace(",timeout", ",ok").replace("i4,1,A,4,", "i4,1,A,?,") for r in RUNS]
     root = write_tiny(tmp_path / "q", description=desc, runs=head + "\n".join(runs) + "\n")
     q = read_scenario(root)
     assert not q.runtime and q.maximize and q.cutoff is None
     assert q.feature_names == ["f1", "f2", "f3"]  # spec-1 style step -> [features]
-    # Negated for maximize; the crash (i4, A) is charged the worst value, -1.
+    # Negated for maximize; the crash without a value (i4, A) is charged the worst value, -1.
     np.testing.assert_array_equal(q.cost[:, 0], [-2, -10, -100, -1])
     assert q.feature_cost.tolist() == [0, 0, 0, 0]  # no feature costs in quality scenarios
     assert np.isnan(q.presolved_cost).all()
@@ -85,7 +85,7 @@ def test_missing_file(tmp_path):
 
 
 def test_unknown_runstatus_names_line_and_column(tmp_path):
-    runs = RUNS_HEAD + "\n".join(RUNS[:3] + ["i2,1,B,3,finished"] + RUNS[4:]) + "\n"
+    runs = RUNS_HEAD + "\n".join([*RUNS[:3], "i2,1,B,3,finished", *RUNS[4:]]) + "\n"
     with pytest.raises(DataError, match=r"algorithm_runs\.arff, line 11, column 5 \(runstatus\)"):
         read_scenario(write_tiny(tmp_path / "s", runs=runs))
 

@@ -99,11 +99,41 @@ def test_export_aslib(tables, tmp_path, capsys):
     assert rc == 0, err
     assert {p.name for p in (tmp_path / "scen").iterdir()} == {
         "description.txt", "algorithm_runs.arff", "feature_values.arff", "cv.arff",
-        "feature_runstatus.arff",
+        "feature_runstatus.arff", "feature_costs.arff", "readme.txt",
     }  # fmt: skip
     assert (
         "performance_type:\n- solution_quality" in (tmp_path / "scen/description.txt").read_text()
     )
+    # The exported scenario goes through select-eval --aslib (the field's fold evaluation).
+    rc, text, err = _run(
+        ["select-eval", "--aslib", tmp_path / "scen", "--selectors", "knn",
+         "--json", tmp_path / "r.json"], capsys,
+    )  # fmt: skip
+    assert rc == 0, err
+    doc = json.loads((tmp_path / "r.json").read_text())
+    assert doc["n_folds"] == 4 and set(doc["selectors"]) == {"knn", "single-best", "oracle"}
+    assert doc["selectors"]["oracle"]["closed_gap"] == pytest.approx(1.0)
+    assert "closed gap" in text
+
+
+def test_select_eval_needs_exactly_one_source(tables, tmp_path, capsys):
+    table, _ = tables
+    rc, _, err = _run(["select-eval", "--table", table, "--aslib", tmp_path], capsys)
+    assert rc == 2 and "exactly one of --table, --aslib, --flights" in err
+    rc, _, err = _run(["select-eval", "--aslib", tmp_path / "nope"], capsys)
+    assert rc == 2 and "no such folder" in err
+
+
+def test_select_eval_flights_one_fold_per_flight(tables, tmp_path, capsys):
+    a, b = tables
+    rc, text, err = _run(
+        ["select-eval", "--flights", f"{a},{b}", "--selectors", "knn,regression-rf",
+         "--json", tmp_path / "f.json"], capsys,
+    )  # fmt: skip
+    assert rc == 0, err
+    doc = json.loads((tmp_path / "f.json").read_text())
+    assert doc["n_folds"] == 2 and "error_m" in doc["selectors"]["knn"]["extras"]
+    assert "accumulated error / best fixed" in " ".join(text.split())
 
 
 def test_features_command_on_a_synthetic_flight(tmp_path, capsys):

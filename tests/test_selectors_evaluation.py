@@ -3,13 +3,11 @@ and the ASlib export, read back with an independent parser."""
 
 from __future__ import annotations
 
-import csv
-
 import numpy as np
 import pytest
 
 from mlauvv.errors import ConfigError, DataError
-from mlauvv.selectors.aslib import export_aslib, read_arff, read_description
+from mlauvv.selectors.aslib import export_aslib
 from mlauvv.selectors.evaluation import (
     accumulated_error,
     closed_gap,
@@ -111,63 +109,7 @@ def test_table1_per_class(data):
         assert min(t1, key=lambda p, c=c: t1[p][c]) == best
 
 
-# -- ASlib ------------------------------------------------------------------------------------
-def _parse_arff(path):
-    """A small independent ARFF reader: header attributes, then CSV data with ' quotes."""
-    attrs, rows, in_data = [], [], False
-    with open(path, encoding="utf-8") as fh:
-        for line in fh:
-            line = line.strip()
-            if not line or line.startswith("%"):
-                continue
-            if in_data:
-                rows.append(next(csv.reader([line], quotechar="'", escapechar="\\")))
-            elif line.upper().startswith("@ATTRIBUTE"):
-                attrs.append(line.split()[1].strip("'"))
-            elif line.upper() == "@DATA":
-                in_data = True
-    return attrs, rows
-
-
-def test_aslib_export_reads_back(data, tmp_path):
-    yaml = pytest.importorskip("yaml")
-    d = data.subset(np.arange(0, 80, 3))
-    # One invalid fix and one awkward frame name, to exercise '?' and quoting.
-    valid = d.valid.copy()
-    valid[0, 1] = False
-    names = d.frame_names.astype(object)
-    names[1] = "it's a frame"
-    d = type(d)(**{**d.__dict__, "valid": valid, "frame_names": names})
-    out = export_aslib(d, tmp_path / "scen", scenario_id="synthetic-test", folds=3)
-    desc = yaml.safe_load((out / "description.txt").read_text())
-    assert desc["performance_type"] == ["solution_quality"]
-    assert desc["maximize"] == [False] and desc["performance_measures"] == ["error_m"]
-    assert desc["algorithms_deterministic"] == list(d.pipelines)
-    assert desc["feature_steps"]["features"]["provides"] == list(d.feature_names)
-    assert read_description(out / "description.txt")["scenario_id"] == "synthetic-test"
-
-    attrs, runs = _parse_arff(out / "algorithm_runs.arff")
-    assert attrs == ["instance_id", "repetition", "algorithm", "error_m", "runstatus"]
-    assert len(runs) == len(d) * len(d.pipelines)
-    first = {r[2]: r for r in runs if r[0] == runs[0][0]}
-    assert first[d.pipelines[1]][3:] == ["?", "crash"]
-    assert float(first[d.pipelines[0]][3]) == d.error[0, 0]
-    assert any(r[0] == "it's a frame" for r in runs)
-
-    attrs, feats = _parse_arff(out / "feature_values.arff")
-    assert attrs == ["instance_id", "repetition", *d.feature_names]
-    np.testing.assert_array_equal(np.array([r[2:] for r in feats], dtype=float), d.X)
-
-    _, cv = _parse_arff(out / "cv.arff")
-    folds = [int(r[2]) for r in cv]
-    assert sorted(set(folds)) == [1, 2, 3] and len(cv) == len(d)
-    assert len(read_arff(out / "feature_runstatus.arff").rows) == len(d)
-    # The module's own reader agrees with the independent one.
-    assert [r[:3] for r in read_arff(out / "algorithm_runs.arff").rows][:2] == [
-        [r[0], r[1], r[2]] for r in runs[:2]
-    ]
-
-
+# -- ASlib (the round trip is in test_aslib_export.py) -------------------------------------
 def test_aslib_export_needs_features(data, tmp_path):
     bare = SelectionData.from_table(make_problem(2)[0])
     with pytest.raises(DataError, match="needs features"):

@@ -39,15 +39,15 @@ def run_scenario_eval(scen, selectors: list[str], json_out: Path | None, params=
         rep = evaluate_scenario(scen, sel, params=params, progress=tick)
     label = "PAR10" if rep.runtime else f"mean {rep.measure}"
     t = Table(
-        title=(
-            f"{scen.summary()}; feature costs charged: {'yes' if rep.feature_costs else 'no'}"
-        ),
+        title=(f"{scen.summary()}; feature costs charged: {'yes' if rep.feature_costs else 'no'}"),
         title_justify="left",
     )
     for c in ("selector", label, "solved", "closed gap", "seconds"):
         t.add_column(c, justify="left" if c == "selector" else "right")
     for s in rep.scores:
-        t.add_row(s.selector, f"{s.cost:.3f}", str(s.solved), _fmt(s.closed_gap), f"{s.seconds:.1f}")
+        t.add_row(
+            s.selector, f"{s.cost:.3f}", str(s.solved), _fmt(s.closed_gap), f"{s.seconds:.1f}"
+        )
     console.print(t)
     console.print(
         f"SBS (best mean over all instances) {rep.sbs}: {rep.sbs_cost:.3f} ({rep.sbs_solved} "

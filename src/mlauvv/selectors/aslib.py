@@ -1,45 +1,39 @@
-"""Export a performance table (+ features) as an ASlib scenario, and read one back.
+"""Export a performance table (+ features) as an ASlib scenario of the current aslib-spec.
 
-ASlib (Bischl et al., the algorithm-selection library) scenario folder:
+Files (read back by :func:`mlauvv.selectors.aslib_read.read_scenario`, by liac-arff, and by the
+field's readers):
 
-* ``description.txt`` (YAML): ``scenario_id``, ``performance_measures: [error_m]``,
-  ``maximize: [false]``, ``performance_type: [solution_quality]``, cutoffs ``'?'``, the
-  algorithms (pipelines) and features, one feature step;
-* ``algorithm_runs.arff``: ``instance_id, repetition, algorithm, error_m, runstatus`` -- an
-  invalid fix has ``error_m = ?`` (missing) and ``runstatus = crash``;
-* ``feature_values.arff``: ``instance_id, repetition, <features>``;
-* ``feature_runstatus.arff``: ``instance_id, repetition, <step>`` (all ``ok``);
-* ``cv.arff``: ``instance_id, repetition, fold`` (stratified by label, seeded).
+* ``description.txt`` (YAML, written by PyYAML so every string is quoted where YAML would
+  read it as something else: an id ``yes`` stays the string ``'yes'``): ``scenario_id``,
+  ``performance_measures: [error_m, runtime_ms]``, ``maximize: [false, false]``,
+  ``performance_type: [solution_quality, solution_quality]``, cutoffs ``'?'``,
+  ``metainfo_algorithms`` (each pipeline, deterministic), ``features_deterministic``, one
+  feature step ``features`` (the default step) providing every feature;
+* ``algorithm_runs.arff``: ``instance_id, repetition, algorithm, error_m, runtime_ms,
+  runstatus``; no ``?`` (the spec forbids it there): an invalid fix has ``runstatus = crash``
+  and the error charged to it (the criteria's ``invalid_error_m``), so the table reads back
+  with the same costs;
+* ``feature_values.arff``, ``feature_runstatus.arff`` (all ``ok``), ``feature_costs.arff``
+  (feature times are not in a performance table; written as 0, which quality scenarios do not
+  charge anyway), ``cv.arff`` (stratified by label, seeded) and ``readme.txt``.
 
 Instances are named by frame name (or ``frame<index>`` where the name is empty or repeats).
-The reader handles the subset of YAML and ARFF that the writer produces.
 """
 
 from __future__ import annotations
 
-import re
-from collections.abc import Sequence
-from dataclasses import dataclass
 from pathlib import Path
 
+import arff
 import numpy as np
+import yaml
 
 from mlauvv.errors import ConfigError, DataError
 from mlauvv.selectors.targets import SelectionData
 
-RUNSTATUS = ("ok", "timeout", "memout", "not_applicable", "crash", "other")
-_SAFE = re.compile(r"^[A-Za-z0-9_.+\-]+$")
-
-
-def _q(s: str) -> str:
-    """ARFF string: quoted unless plainly safe."""
-    if _SAFE.match(s):
-        return s
-    return "'" + s.replace("\\", "\\\\").replace("'", "\\'") + "'"
-
-
-def _yaml_str(s: str) -> str:
-    return s if _SAFE.match(s) else "'" + s.replace("'", "''") + "'"
+RUNSTATUS = ["ok", "timeout", "memout", "not_applicable", "crash", "other"]
+FEATURE_STATUS = ["ok", "timeout", "memout", "presolved", "crash", "other", "unknown"]
+STEP = "features"
 
 
 def instance_ids(data: SelectionData) -> list[str]:
@@ -63,6 +57,11 @@ def _folds(labels: np.ndarray, k: int, rng: np.random.Generator) -> np.ndarray:
     return folds
 
 
+def _dump(path: Path, relation: str, attributes: list, data: list) -> None:
+    text = arff.dumps({"relation": relation, "attributes": attributes, "data": data})
+    path.write_text(text + "\n", encoding="utf-8")
+
+
 def export_aslib(
     data: SelectionData,
     out_dir: str | Path,
@@ -81,217 +80,72 @@ def export_aslib(
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     ids = instance_ids(data)
-    feats = list(data.feature_names)
-    step = "features"
-    lines = [
-        f"scenario_id: {_yaml_str(scenario_id)}",
-        "performance_measures:",
-        "- error_m",
-        "maximize:",
-        "- false",
-        "performance_type:",
-        "- solution_quality",
-        "algorithm_cutoff_time: '?'",
-        "algorithm_cutoff_memory: '?'",
-        "features_cutoff_time: '?'",
-        "features_cutoff_memory: '?'",
-        "algorithms_deterministic:",
-        *[f"- {_yaml_str(p)}" for p in data.pipelines],
-        "algorithms_stochastic: ''",
-        "features_deterministic:",
-        *[f"- {_yaml_str(f)}" for f in feats],
-        "features_stochastic: ''",
-        "number_of_feature_steps: 1",
-        "default_steps:",
-        f"- {step}",
-        "feature_steps:",
-        f"  {step}:",
-        "    provides:",
-        *[f"    - {_yaml_str(f)}" for f in feats],
-    ]
-    (out / "description.txt").write_text("\n".join(lines) + "\n", encoding="utf-8")
-
-    rows = []
-    for i, inst in enumerate(ids):
-        for j, p in enumerate(data.pipelines):
-            ok = bool(data.valid[i, j])
-            val = repr(float(data.error[i, j])) if ok else "?"
-            rows.append(f"{_q(inst)},1,{_q(p)},{val},{'ok' if ok else 'crash'}")
-    _write_arff(
+    feats = [str(f) for f in data.feature_names]
+    pipes = [str(p) for p in data.pipelines]
+    desc = {
+        "scenario_id": str(scenario_id),
+        "performance_measures": ["error_m", "runtime_ms"],
+        "maximize": [False, False],
+        "performance_type": ["solution_quality", "solution_quality"],
+        "algorithm_cutoff_time": "?",
+        "algorithm_cutoff_memory": "?",
+        "features_cutoff_time": "?",
+        "features_cutoff_memory": "?",
+        "metainfo_algorithms": {p: {"configuration": "", "deterministic": True} for p in pipes},
+        "features_deterministic": feats,
+        "features_stochastic": None,
+        "number_of_feature_steps": 1,
+        "default_steps": [STEP],
+        "feature_steps": {STEP: {"provides": feats}},
+    }
+    text = yaml.safe_dump(desc, sort_keys=False, default_flow_style=False, allow_unicode=True)
+    (out / "description.txt").write_text(text, encoding="utf-8")
+    runtime = np.nan_to_num(np.asarray(data.runtime, dtype=np.float64), nan=0.0)
+    runs = [
+        [inst, 1, p, float(data.error_filled[i, j]), float(runtime[i, j]),
+         "ok" if data.valid[i, j] else "crash"]
+        for i, inst in enumerate(ids)
+        for j, p in enumerate(pipes)
+    ]  # fmt: skip
+    _dump(
         out / "algorithm_runs.arff",
         f"ALGORITHM_RUNS_{scenario_id}",
         [("instance_id", "STRING"), ("repetition", "NUMERIC"), ("algorithm", "STRING"),
-         ("error_m", "NUMERIC"), ("runstatus", "{" + ",".join(RUNSTATUS) + "}")],
-        rows,
+         ("error_m", "NUMERIC"), ("runtime_ms", "NUMERIC"), ("runstatus", RUNSTATUS)],
+        runs,
     )  # fmt: skip
-    _write_arff(
+    head = [("instance_id", "STRING"), ("repetition", "NUMERIC")]
+    _dump(
         out / "feature_values.arff",
         f"FEATURE_VALUES_{scenario_id}",
-        [("instance_id", "STRING"), ("repetition", "NUMERIC")] + [(f, "NUMERIC") for f in feats],
-        [
-            ",".join([_q(inst), "1", *(repr(float(v)) for v in data.X[i])])
-            for i, inst in enumerate(ids)
-        ],
+        head + [(f, "NUMERIC") for f in feats],
+        [[inst, 1, *(float(v) for v in data.X[i])] for i, inst in enumerate(ids)],
     )
-    _write_arff(
+    _dump(
         out / "feature_runstatus.arff",
         f"FEATURE_RUNSTATUS_{scenario_id}",
-        [
-            ("instance_id", "STRING"),
-            ("repetition", "NUMERIC"),
-            (step, "{" + ",".join(RUNSTATUS) + "}"),
-        ],
-        [f"{_q(inst)},1,ok" for inst in ids],
+        [*head, (STEP, FEATURE_STATUS)],
+        [[inst, 1, "ok"] for inst in ids],
+    )
+    _dump(
+        out / "feature_costs.arff",
+        f"FEATURE_COSTS_{scenario_id}",
+        [*head, (STEP, "NUMERIC")],
+        [[inst, 1, 0.0] for inst in ids],
     )
     fold = _folds(data.labels, min(folds, len(data)), np.random.default_rng(seed))
-    _write_arff(
+    _dump(
         out / "cv.arff",
         f"CV_{scenario_id}",
-        [("instance_id", "STRING"), ("repetition", "NUMERIC"), ("fold", "NUMERIC")],
-        [f"{_q(inst)},1,{int(f)}" for inst, f in zip(ids, fold, strict=True)],
+        [*head, ("fold", "NUMERIC")],
+        [[inst, 1, int(f)] for inst, f in zip(ids, fold, strict=True)],
+    )
+    (out / "readme.txt").write_text(
+        f"ASlib scenario {scenario_id!r} exported by mlauvv: {len(ids)} frames (instances) x "
+        f"{len(pipes)} localisation pipelines (algorithms).\n"
+        "error_m: localisation error in metres (an invalid fix: runstatus crash, charged "
+        f"{data.criteria.invalid_error_m:g} m); runtime_ms: time per frame.\n"
+        "Feature computation times were not recorded: feature_costs.arff holds 0.\n",
+        encoding="utf-8",
     )
     return out
-
-
-def _write_arff(
-    path: Path, relation: str, attrs: Sequence[tuple[str, str]], rows: Sequence[str]
-) -> None:
-    head = [f"@RELATION {_q(relation)}", ""] + [f"@ATTRIBUTE {_q(n)} {t}" for n, t in attrs]
-    path.write_text("\n".join([*head, "", "@DATA", *rows]) + "\n", encoding="utf-8")
-
-
-# -- reading -----------------------------------------------------------------------------------
-@dataclass
-class Arff:
-    relation: str
-    attributes: list[tuple[str, str]]
-    rows: list[list[str | None]]
-    """Raw values (unquoted strings; None for ``?``)."""
-
-
-def _split_arff_line(line: str, where: str) -> list[str | None]:
-    out: list[str | None] = []
-    i, n = 0, len(line)
-    while i <= n:
-        while i < n and line[i] == " ":
-            i += 1
-        if i < n and line[i] in "'\"":
-            quote, j, buf = line[i], i + 1, []
-            while j < n and line[j] != quote:
-                if line[j] == "\\" and j + 1 < n:
-                    j += 1
-                buf.append(line[j])
-                j += 1
-            if j >= n:
-                raise DataError(f"{where}: unterminated quote")
-            out.append("".join(buf))
-            j += 1
-            while j < n and line[j] == " ":
-                j += 1
-            if j < n and line[j] != ",":
-                raise DataError(f"{where}: text after a quoted value")
-            i = j + 1
-        else:
-            j = line.find(",", i)
-            j = n if j < 0 else j
-            tok = line[i:j].strip()
-            out.append(None if tok == "?" else tok)
-            i = j + 1
-        if i > n:
-            break
-    return out
-
-
-def read_arff(path: str | Path) -> Arff:
-    path = Path(path)
-    if not path.is_file():
-        raise DataError(f"ARFF file {path}: no such file", path=path)
-    relation, attrs, rows, in_data = "", [], [], False
-    for k, raw in enumerate(path.read_text(encoding="utf-8").splitlines(), start=1):
-        line = raw.strip()
-        if not line or line.startswith("%"):
-            continue
-        where = f"{path}, line {k}"
-        if in_data:
-            vals = _split_arff_line(line, where)
-            if len(vals) != len(attrs):
-                raise DataError(f"{where}: {len(vals)} values for {len(attrs)} attributes")
-            rows.append(vals)
-            continue
-        low = line.lower()
-        if low.startswith("@relation"):
-            relation = (_split_arff_line(line[9:].strip(), where) or [""])[0] or ""
-        elif low.startswith("@attribute"):
-            rest = line[10:].strip()
-            if rest[:1] in "'\"":
-                name = _split_arff_line(rest[: rest.index(rest[0], 1) + 1], where)[0]
-                typ = rest[rest.index(rest[0], 1) + 1 :].strip()
-            else:
-                name, _, typ = rest.partition(" ")
-            attrs.append((str(name), typ.strip()))
-        elif low.startswith("@data"):
-            in_data = True
-        else:
-            raise DataError(f"{where}: unexpected header line {line!r}")
-    if not in_data:
-        raise DataError(f"ARFF file {path}: no @DATA section", path=path)
-    return Arff(relation, attrs, rows)
-
-
-def read_description(path: str | Path) -> dict[str, object]:
-    """The YAML subset written by :func:`export_aslib`: scalars, lists, one nested mapping."""
-    path = Path(path)
-    if not path.is_file():
-        raise DataError(f"ASlib description {path}: no such file", path=path)
-    out: dict[str, object] = {}
-    stack: list[tuple[int, dict | list]] = []
-    for k, raw in enumerate(path.read_text(encoding="utf-8").splitlines(), start=1):
-        if not raw.strip():
-            continue
-        indent = len(raw) - len(raw.lstrip(" "))
-        line = raw.strip()
-        is_item = line.startswith("- ")
-        while stack and (indent < stack[-1][0] or (isinstance(stack[-1][1], list) and not is_item)):
-            stack.pop()
-        parent = stack[-1][1] if stack else out
-        if is_item:
-            if not isinstance(parent, list):
-                raise DataError(f"{path}, line {k}: list item outside a list")
-            parent.append(_yaml_scalar(line[2:]))
-            continue
-        key, _, value = line.partition(":")
-        key = key.strip()
-        if isinstance(parent, list):
-            raise DataError(f"{path}, line {k}: mapping inside a list")
-        if value.strip():
-            parent[key] = _yaml_scalar(value.strip())
-            continue
-        # An empty value opens a list (next line "- ...") or a mapping (deeper indent).
-        nxt_is_list = _next_nonblank(path, k).lstrip().startswith("- ")
-        child: dict | list = [] if nxt_is_list else {}
-        parent[key] = child
-        stack.append((indent if nxt_is_list else indent + 1, child))
-    return out
-
-
-def _next_nonblank(path: Path, k: int) -> str:
-    for line in path.read_text(encoding="utf-8").splitlines()[k:]:
-        if line.strip():
-            return line
-    return ""
-
-
-def _yaml_scalar(t: str) -> object:
-    t = t.strip()
-    if len(t) >= 2 and t[0] == t[-1] == "'":
-        return t[1:-1].replace("''", "'")
-    if t in ("true", "false"):
-        return t == "true"
-    try:
-        return int(t)
-    except ValueError:
-        pass
-    try:
-        return float(t)
-    except ValueError:
-        return t

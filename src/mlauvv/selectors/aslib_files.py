@@ -78,7 +78,9 @@ def _locate_bad_value(path: Path, text_lines: list[str], line: int, exc: Excepti
             continue
         if isinstance(typ, list):
             if v.strip("'\"") not in typ:
-                return f"{path.name}, line {line}, column {c + 1} ({name}): {v!r} is not one of {typ}"
+                return (
+                    f"{path.name}, line {line}, column {c + 1} ({name}): {v!r} is not one of {typ}"
+                )
         elif typ.upper() in ("NUMERIC", "REAL", "INTEGER"):
             try:
                 float(v)
@@ -86,8 +88,7 @@ def _locate_bad_value(path: Path, text_lines: list[str], line: int, exc: Excepti
                 return f"{path.name}, line {line}, column {c + 1} ({name}): {v!r} is not a number"
     if vals and len(vals) != len(head["attributes"]):
         return (
-            f"{path.name}, line {line}: {len(vals)} values for {len(head['attributes'])} "
-            "attributes"
+            f"{path.name}, line {line}: {len(vals)} values for {len(head['attributes'])} attributes"
         )
     return f"{path.name}, line {line}: {exc}"
 

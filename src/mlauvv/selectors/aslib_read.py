@@ -115,6 +115,7 @@ def _runs(t: ArffTable, measure: str):
     ids, aj = {s: i for i, s in enumerate(insts)}, {a: j for j, a in enumerate(algos)}
     n, k = len(insts), len(algos)
     total, count, ok = np.zeros((n, k)), np.zeros((n, k)), np.ones((n, k), dtype=bool)
+    finite = np.zeros((n, k))
     for r, row in enumerate(t.rows):
         i, j = ids[str(row[ci])], aj[str(row[ca])]
         status = "ok" if cs is None else row[cs]
@@ -126,6 +127,7 @@ def _runs(t: ArffTable, measure: str):
         v = number(t, r, cp)
         ok[i, j] &= status == "ok" and np.isfinite(v)
         total[i, j] += v if np.isfinite(v) else 0.0
+        finite[i, j] += np.isfinite(v)
         count[i, j] += 1
     if (count == 0).any():
         i, j = np.argwhere(count == 0)[0]
@@ -133,7 +135,8 @@ def _runs(t: ArffTable, measure: str):
             f"{t.path.name}: no run of algorithm {algos[j]!r} on instance {insts[i]!r} ({t.path})",
             path=t.path,
         )
-    perf = np.where(ok, total / np.maximum(count, 1), np.nan)
+    with np.errstate(invalid="ignore"):
+        perf = np.where(finite > 0, total / np.maximum(finite, 1), np.nan)
     return insts, ids, algos, perf, ok
 
 
@@ -240,6 +243,6 @@ def _folds(path: Path, ids: dict[str, int], notes: list[str]) -> np.ndarray:
             raise DataError(f"{t.where(r, cf)}: fold {f!r} is not a positive integer ({path})")
         folds[ids[inst]] = int(f)
     if (folds == 0).any():
-        missing = [s for s, i in ids.items() if folds[i] == 0][0]
+        missing = next(s for s, i in ids.items() if folds[i] == 0)
         raise DataError(f"{path.name}: instance {missing!r} has no fold of repetition 1 ({path})")
     return folds

@@ -32,7 +32,9 @@ from mlauvv.selectors.forest import forest_arrays, forest_from_json, forest_pred
 
 def check_costs(costs: Any, n: int, candidates: Any, who: str) -> tuple[np.ndarray, np.ndarray]:
     if costs is None or candidates is None:
-        raise InputError(f"{who}: fit needs costs=(n, k) and candidates=(k,) (it is cost-sensitive)")
+        raise InputError(
+            f"{who}: fit needs costs=(n, k) and candidates=(k,) (it is cost-sensitive)"
+        )
     cand = np.asarray([str(c) for c in candidates])
     c = np.asarray(costs, dtype=np.float64)
     if c.shape != (n, cand.size) or not np.all(np.isfinite(c)) or cand.size < 1:

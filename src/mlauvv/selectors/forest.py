@@ -63,7 +63,9 @@ class TreeArrays:
             thr = np.asarray(doc["threshold"], dtype=np.float64)
             val = np.asarray(doc["value"], dtype=np.float64)
         except (KeyError, TypeError, ValueError):
-            raise ModelFileError("model state: a tree's arrays are missing or not numeric") from None
+            raise ModelFileError(
+                "model state: a tree's arrays are missing or not numeric"
+            ) from None
         m = left.size
         if m == 0 or any(a.shape != (m,) for a in (right, feat, thr)) or val.shape != (m, width):
             raise ModelFileError("model state: a tree's arrays disagree in shape")

@@ -79,11 +79,12 @@ class Scenario:
             solved = self.ok & np.isfinite(perf) & (perf <= self.cutoff)
             return np.where(solved, perf, self.penalty)
         cost = -perf if self.maximize else perf.copy()
-        bad = ~self.ok | ~np.isfinite(cost)
+        bad = ~np.isfinite(cost)
         if bad.all():
-            raise DataError(f"scenario {self.scenario_id}: no successful run at all")
-        # A failed run of a quality scenario has no value; charged the worst value seen, so a
-        # selector cannot gain by picking algorithms that fail.
+            raise DataError(f"scenario {self.scenario_id}: no run has a value")
+        # Quality scenarios have no PAR penalty: a failed run keeps the value it was given (an
+        # exported flight gives its invalid fixes the penalty error); one without a value is
+        # charged the worst value seen, so a selector cannot gain by picking failures.
         cost[bad] = np.max(cost[~bad])
         return cost
 
