@@ -66,4 +66,3 @@ def mlauvv_register(registrar) -> None:
         "mlauvv.selectors.auto:AutoSelector",
         "picks the approach per scenario by out-of-sample cost on the training data",
     )
-    registrar.add("selectors", "auto", AutoSelector, "picks the approach per scenario by inner CV")

@@ -3,8 +3,9 @@
 Each selector builds with keyword-only parameters; fits on features and per-class targets (with
 costs and candidates when it ``uses_costs``); predicts only known pipelines; ``predict_proba``
 is ``(n, len(classes_))`` with rows summing to 1 and ``argmax`` equal to ``predict`` (what the
-navigator relies on); is deterministic; refuses NaN features and use before ``fit``; and
-round-trips through a model file.
+navigator relies on); is deterministic; refuses NaN features and use before ``fit``;
+round-trips through a model file and refuses a tampered one; learns which candidate is cheap
+where the features tell; and runs over the folds of a scenario (the ASlib evaluation path).
 """
 
 from __future__ import annotations
@@ -30,7 +31,8 @@ CLASSES = ("building", "crossroad", "road", "smooth")
 BEST = dict(zip(CLASSES, (PIPELINES[0], PIPELINES[0], PIPELINES[1], PIPELINES[2]), strict=True))
 FEATURES = ("mean", "std", "entropy", "max", "min", "range", "canny_pct", "sobel_pct")
 # Keep the checks fast: fewer iterations where a selector has such a knob.
-QUICK = {"max_iter": 200, "generations": 5, "population": 8}
+QUICK = {"max_iter": 200, "generations": 5, "population": 8, "n_estimators": 10}
+BASELINES = ("single-best", "oracle", "random")
 
 
 @functools.cache
@@ -147,3 +149,65 @@ def check_selector_round_trips_through_a_model_file(ctx: Context) -> None:
         "predictions change through the model file",
     )
     expect(np.allclose(_proba(back.selector, d), _proba(sel, d), rtol=1e-12), "probabilities")
+
+
+def _two_regimes(n: int, seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Feature 0 < 0: candidate 'a' is cheap; >= 0: 'b' is; the other feature is noise."""
+    rng = np.random.default_rng(seed)
+    X = rng.normal(size=(n, 2))
+    costs = np.where(X[:, :1] < 0, [[1.0, 10.0]], [[10.0, 1.0]]) * rng.uniform(0.9, 1.1, (n, 2))
+    return X, np.array(["a", "b"])[np.argmin(costs, axis=1)], costs
+
+
+@check("selectors")
+def check_selector_learns_which_candidate_is_cheap(ctx: Context) -> None:
+    if ctx.name in BASELINES:
+        raise CheckSkipped(f"{ctx.name!r} is a baseline: it ignores the features by design")
+    X, y, c = _two_regimes(120, 1)
+    Xt, yt, _ = _two_regimes(60, 2)
+    sel = ctx.make(**_params(ctx))
+    if getattr(sel, "uses_costs", False):
+        sel.fit(X, y, costs=c, candidates=["a", "b"])
+    else:
+        sel.fit(X, y)
+    hit = float(np.mean(np.asarray(sel.predict(Xt)).astype(str) == yt))
+    expect(hit >= 0.85, f"picks the cheap candidate on only {hit:.0%} of held-out rows")
+
+
+@check("selectors")
+def check_selector_refuses_a_tampered_model_file(ctx: Context) -> None:
+    import json
+
+    from mlauvv.errors import ModelFileError
+
+    d, _, cmap = _problem()
+    sel = _fit(ctx)
+    if not callable(getattr(type(sel), "_from_state", None)):
+        raise CheckSkipped(f"selector {ctx.name!r} does not support model files")
+    model = SelectorModel(
+        selector_name=ctx.name, selector=sel, pipelines=list(d.pipelines), feature_spec="stats8",
+        feature_names=list(d.feature_names), target="class", class_map=cmap,
+    )  # fmt: skip
+    with tempfile.TemporaryDirectory() as tmp:
+        path = save_model(model, Path(tmp) / "m.json")
+        doc = json.loads(path.read_text())
+        for key, value in doc["state"].items():
+            if key in ("classes", "n_features_in") or not isinstance(value, list | dict):
+                continue
+            path.write_text(json.dumps({**doc, "state": {**doc["state"], key: "not an array"}}))
+            with raises(ModelFileError):
+                load_model(path, regs=ctx.registries)
+
+
+@check("selectors")
+def check_selector_runs_over_the_folds_of_a_scenario(ctx: Context) -> None:
+    from mlauvv.selectors.foldeval import evaluate_scenario
+    from mlauvv.selectors.scenario import scenario_from_selection
+
+    d, _, _ = _problem()
+    scen = scenario_from_selection(d, folds=np.arange(len(d)) % 2 + 1)
+    rep = evaluate_scenario(scen, [ctx.name], params={ctx.name: _params(ctx)}, regs=ctx.registries)
+    s = rep.scores[0]
+    expect(bool(np.isfinite(s.cost)), "non-finite cost over the folds")
+    expect(sum(s.choices.values()) == len(scen), "not every instance got a choice")
+    expect(set(s.choices) <= set(scen.algorithms), "chose an algorithm the scenario lacks")
