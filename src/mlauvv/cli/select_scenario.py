@@ -92,7 +92,7 @@ def _names(text: str) -> list[str]:
     names = [s.strip() for s in text.split(",") if s.strip()]
     if not names:
         raise ConfigError(f"--selectors {text!r}: give at least one selector")
-    from mlauvv.framework.registry import registries
+    from mlauvv.framework.core.registry import registries
 
     regs = registries()
     for n in names:

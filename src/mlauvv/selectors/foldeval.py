@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 
 from mlauvv.errors import ConfigError, DataError
-from mlauvv.framework.registry import Registries, registries
+from mlauvv.framework.core.registry import Registries, registries
 from mlauvv.selectors.scenario import Scenario
 
 NO_FEATURES = ("single-best", "oracle", "random")
