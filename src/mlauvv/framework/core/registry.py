@@ -266,6 +266,7 @@ BUILTIN_PLUGIN_MODULES: tuple[str, ...] = (
     "mlauvv.plugins.features",
     "mlauvv.datasets.readers",
     "mlauvv.framework.landing.readers",
+    "mlauvv.plugins.lock_features",
     "mlauvv.selectors.plugin",
 )
 """Modules holding the built-in ``mlauvv_register`` hooks, registered like third-party ones."""
