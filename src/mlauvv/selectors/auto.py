@@ -1,10 +1,10 @@
 """``auto``: picks the selection approach per scenario by inner cross-validation (AutoFolio's
 idea, without its configurator).
 
-Each approach in ``approaches`` is scored by the total cost of its choices over
-``inner_folds`` folds of the training data (defaults, no tuning, to keep it affordable); the
-cheapest is then refit on all the training data with its own inner-CV tuning. The outer test
-fold is never seen.
+Each approach in ``approaches`` is fitted on the training data with its own tuning, and scored by
+the mean cost of its out-of-sample choices there (``oob_cost_``: out-of-bag for the forests,
+leave-one-out for k-NN); the cheapest approach is kept as it was fitted. The outer test fold is
+never seen.
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ import numpy as np
 
 from mlauvv.errors import ConfigError, ModelFileError
 from mlauvv.selectors.base import SelectorBase, resolve_seed
-from mlauvv.selectors.costsensitive import check_costs, inner_cv_cost
+from mlauvv.selectors.costsensitive import check_costs
 
 
 def _factories() -> dict[str, type]:
@@ -38,11 +38,9 @@ class AutoSelector(SelectorBase):
         self,
         *,
         approaches: str = "pairwise-rf,regression-rf,knn",
-        inner_folds: int = 3,
         random_state: int | np.random.Generator | None = 0,
     ) -> None:
         self.approaches = approaches
-        self.inner_folds = inner_folds
         self.random_state = random_state
 
     def _approaches(self) -> list[str]:
@@ -58,17 +56,12 @@ class AutoSelector(SelectorBase):
         c, cand = check_costs(costs, X.shape[0], candidates, "auto")
         seed = resolve_seed(self.random_state)
         names, facts = self._approaches(), _factories()
-        scores = {}
-        if len(names) > 1 and X.shape[0] >= 2 * self.inner_folds:
-            for a in names:
-                make = lambda a=a: facts[a](tune=False, random_state=seed)  # noqa: E731
-                scores[a] = inner_cv_cost(make, X, y, c, cand, self.inner_folds, seed)
-            self.chosen_ = min(names, key=lambda a: scores[a])
-        else:
-            self.chosen_ = names[0]
-        self.inner_scores_ = scores
-        self.model_ = facts[self.chosen_](random_state=seed, inner_folds=self.inner_folds)
-        self.model_.fit(X, y, costs=c, candidates=cand)
+        fitted = {}
+        for a in names:
+            fitted[a] = facts[a](random_state=seed).fit(X, y, costs=c, candidates=cand)
+        self.inner_scores_ = {a: float(m.oob_cost_) for a, m in fitted.items()}
+        self.chosen_ = min(names, key=lambda a: self.inner_scores_[a])
+        self.model_ = fitted[self.chosen_]
         self.classes_ = self.model_.classes_
         return self
 

@@ -11,19 +11,22 @@ from the best label, because what matters is how much a wrong choice costs:
 * ``knn``: standardised features, the ``n_neighbors`` nearest training instances, the candidate
   with the least mean cost over them wins (ISAC-like, without the clustering step).
 
-With ``tune=True`` each chooses its hyperparameter from a small grid (``GRID``) by inner
-cross-validation on its training data (``inner_folds`` folds, the mean cost of the choices);
-the outer test fold is never seen. Forests are stored as JSON tree arrays (:mod:`forest`).
+With ``tune=True`` each chooses its hyperparameter from a small grid (``GRID``) by the cost of
+its *out-of-sample* choices on its own training data: out-of-bag votes/predictions for the
+forests (each tree judges the instances its bootstrap left out), leave-one-out neighbours for
+k-NN. That is inner validation at the price of one fit per grid value instead of one per inner
+fold; the outer test fold is never seen. ``oob_cost_`` (mean cost of those choices) is what
+``auto`` compares approaches by. Forests are stored as JSON tree arrays (:mod:`forest`).
 """
 
 from __future__ import annotations
 
+import warnings
 from itertools import combinations
 from typing import Any, ClassVar
 
 import numpy as np
 from sklearn.ensemble import RandomForestClassifier, RandomForestRegressor
-from sklearn.model_selection import KFold
 
 from mlauvv.errors import InputError, ModelFileError
 from mlauvv.selectors.base import SelectorBase, resolve_seed, state_array, state_list
@@ -42,20 +45,9 @@ def check_costs(costs: Any, n: int, candidates: Any, who: str) -> tuple[np.ndarr
     return c, cand
 
 
-def choice_cost(sel: Any, X: np.ndarray, costs: np.ndarray, cand: np.ndarray) -> float:
-    col = {a: j for j, a in enumerate(cand)}
-    pred = [col[str(p)] for p in sel.predict(X)]
-    return float(costs[np.arange(len(pred)), pred].sum())
-
-
-def inner_cv_cost(make, X, y, costs, cand, folds: int, seed: int) -> float:
-    """Total cost of ``make()``'s choices over ``folds`` inner folds of the training data."""
-    folds = max(2, min(folds, X.shape[0]))
-    total = 0.0
-    for a, b in KFold(folds, shuffle=True, random_state=seed).split(X):
-        sel = make().fit(X[a], y[a], costs=costs[a], candidates=cand)
-        total += choice_cost(sel, X[b], costs[b], cand)
-    return total
+def oob_mean_cost(choice: np.ndarray, costs: np.ndarray) -> float:
+    """Mean cost of out-of-sample column choices ``(n,)`` on the training costs."""
+    return float(costs[np.arange(costs.shape[0]), choice].mean())
 
 
 class CostSelector(SelectorBase):
@@ -68,20 +60,33 @@ class CostSelector(SelectorBase):
         X, y = self._validate_fit(X, y)
         c, cand = check_costs(costs, X.shape[0], candidates, self.registry_name)
         self.classes_ = cand
-        self.chosen_params_ = {}
-        if self.tune and self.GRID and X.shape[0] >= 2 * self.inner_folds:
-            seed = resolve_seed(self.random_state)
-            scores = []
-            for g in self.GRID:
-                p = {**self.get_params(), **g, "tune": False}
-                scores.append(inner_cv_cost(lambda p=p: type(self)(**p), X, y, c, cand,
-                                            self.inner_folds, seed))  # fmt: skip
-            self.chosen_params_ = dict(self.GRID[int(np.argmin(scores))])
-        self._fit_costs(X, c, **self.chosen_params_)
+        grid = self.GRID if (self.tune and self.GRID and X.shape[0] >= 4) else [{}]
+        self.__dict__.pop("_loo_order", None)  # k-NN's leave-one-out cache, per fit
+        best = None
+        for g in grid:
+            self._fit_costs(X, c, **g)
+            score = oob_mean_cost(self._oob_choices(X, c), c)
+            if best is None or score < best[0]:
+                best = (score, dict(g), self._fitted())
+        self.oob_cost_, self.chosen_params_, fitted = best
+        self._restore(fitted)
+        self.__dict__.pop("_loo_order", None)
         return self
 
     def _fit_costs(self, X: np.ndarray, costs: np.ndarray, **hp: Any) -> None:
         raise NotImplementedError  # pragma: no cover
+
+    def _oob_choices(self, X: np.ndarray, costs: np.ndarray) -> np.ndarray:
+        raise NotImplementedError  # pragma: no cover
+
+    _FITTED: ClassVar[tuple[str, ...]] = ()
+
+    def _fitted(self) -> dict[str, Any]:
+        return {k: getattr(self, k) for k in self._FITTED}
+
+    def _restore(self, fitted: dict[str, Any]) -> None:
+        for k, v in fitted.items():
+            setattr(self, k, v)
 
     def _hp(self, hp: dict[str, Any], name: str) -> Any:
         return hp.get(name, getattr(self, name))
@@ -110,28 +115,29 @@ class PairwiseRFSelector(CostSelector):
 
     registry_name = "pairwise-rf"
     GRID: ClassVar[list[dict[str, Any]]] = [{"max_features": "sqrt"}, {"max_features": 0.5}]
+    _FITTED: ClassVar[tuple[str, ...]] = ("pairs_", "forests_", "constant_", "oob_")
 
     def __init__(
         self,
         *,
-        n_estimators: int = 40,
+        n_estimators: int = 60,
         max_features: str | float = "sqrt",
         min_samples_leaf: int = 1,
         tune: bool = True,
-        inner_folds: int = 3,
         random_state: int | np.random.Generator | None = 0,
     ) -> None:
         self.n_estimators = n_estimators
         self.max_features = max_features
         self.min_samples_leaf = min_samples_leaf
         self.tune = tune
-        self.inner_folds = inner_folds
         self.random_state = random_state
 
     def _fit_costs(self, X: np.ndarray, costs: np.ndarray, **hp: Any) -> None:
         seed = resolve_seed(self.random_state)
         self.pairs_, self.forests_, self.constant_ = [], [], []
-        for a, b in combinations(range(costs.shape[1]), 2):
+        n = X.shape[0]
+        self.oob_ = np.full((n, costs.shape[1] * (costs.shape[1] - 1) // 2), 0.5)
+        for q, (a, b) in enumerate(combinations(range(costs.shape[1]), 2)):
             diff = costs[:, a] - costs[:, b]
             keep = np.abs(diff) > 0
             label = (diff[keep] < 0).astype(np.int64)  # 1: a is cheaper
@@ -140,14 +146,22 @@ class PairwiseRFSelector(CostSelector):
                 # One side always wins (or they always tie): a fixed vote, no forest.
                 self.constant_.append(float(label[0]) if label.size else 0.5)
                 self.forests_.append(None)
+                self.oob_[:, q] = self.constant_[-1]
                 continue
             rf = RandomForestClassifier(
                 n_estimators=int(self.n_estimators),
                 max_features=self._hp(hp, "max_features"),
                 min_samples_leaf=int(self.min_samples_leaf),
                 random_state=seed + a * 1009 + b,
+                oob_score=True,
                 n_jobs=1,
-            ).fit(X[keep], label, sample_weight=np.abs(diff[keep]))
+            )
+            with warnings.catch_warnings():
+                # A few instances in every bootstrap have no OOB vote: they stay neutral (0.5).
+                warnings.simplefilter("ignore", UserWarning)
+                rf.fit(X[keep], label, sample_weight=np.abs(diff[keep]))
+            oob = rf.oob_decision_function_[:, 1]
+            self.oob_[np.flatnonzero(keep), q] = np.where(np.isfinite(oob), oob, 0.5)
             self.forests_.append(forest_arrays(rf))
             self.constant_.append(float("nan"))
 
@@ -157,11 +171,16 @@ class PairwiseRFSelector(CostSelector):
             out[:, q] = self.constant_[q] if trees is None else forest_predict(trees, X)[:, 1]
         return out
 
+    def _oob_choices(self, X: np.ndarray, costs: np.ndarray) -> np.ndarray:
+        return np.argmax(self._vote(self.oob_), axis=1)
+
     def predict_proba(self, X: Any) -> np.ndarray:
         X = self._validate_predict(X)
-        pa = self._pair_probs(X)
+        return self._vote(self._pair_probs(X))
+
+    def _vote(self, pa: np.ndarray) -> np.ndarray:
         k = len(self.classes_)
-        votes, soft = np.zeros((X.shape[0], k)), np.zeros((X.shape[0], k))
+        votes, soft = np.zeros((pa.shape[0], k)), np.zeros((pa.shape[0], k))
         for q, (a, b) in enumerate(self.pairs_):
             win_a = pa[:, q] > 0.5
             votes[:, a] += win_a
@@ -169,7 +188,7 @@ class PairwiseRFSelector(CostSelector):
             soft[:, a] += pa[:, q]
             soft[:, b] += 1 - pa[:, q]
         if k == 1:
-            return np.ones((X.shape[0], 1))
+            return np.ones((pa.shape[0], 1))
         # Hard votes decide (SATzilla); soft votes, scaled below one vote, break ties.
         score = votes + soft / (k * k)
         return score / score.sum(axis=1, keepdims=True)
@@ -210,20 +229,24 @@ class PairwiseRFSelector(CostSelector):
 
 
 class RegressionRFSelector(CostSelector):
-    """One random-forest regressor per candidate on its (log10) cost; the least predicted wins."""
+    """One random-forest regressor per candidate on its (log10) cost; the least predicted wins.
+
+    ``max_features`` 1/3 of the features per split is Breiman's recommendation for regression
+    forests (and keeps a fit affordable on 2 cores).
+    """
 
     registry_name = "regression-rf"
     GRID: ClassVar[list[dict[str, Any]]] = [{"target": "log"}, {"target": "raw"}]
+    _FITTED: ClassVar[tuple[str, ...]] = ("target_", "shift_", "scale_", "forests_", "oob_")
 
     def __init__(
         self,
         *,
-        n_estimators: int = 60,
+        n_estimators: int = 40,
         target: str = "log",
-        max_features: str | float = 0.5,
+        max_features: str | float = 0.33,
         min_samples_leaf: int = 2,
         tune: bool = True,
-        inner_folds: int = 3,
         random_state: int | np.random.Generator | None = 0,
     ) -> None:
         self.n_estimators = n_estimators
@@ -231,7 +254,6 @@ class RegressionRFSelector(CostSelector):
         self.max_features = max_features
         self.min_samples_leaf = min_samples_leaf
         self.tune = tune
-        self.inner_folds = inner_folds
         self.random_state = random_state
 
     def _transform(self, costs: np.ndarray, target: str) -> np.ndarray:
@@ -249,15 +271,26 @@ class RegressionRFSelector(CostSelector):
         Y = self._transform(costs, self.target_)
         self.scale_ = float(np.std(Y)) or 1.0
         self.forests_ = []
+        self.oob_ = np.empty_like(Y)
         for j in range(costs.shape[1]):
             rf = RandomForestRegressor(
                 n_estimators=int(self.n_estimators),
                 max_features=self.max_features,
                 min_samples_leaf=int(self.min_samples_leaf),
                 random_state=seed + j,
+                oob_score=True,
                 n_jobs=1,
-            ).fit(X, Y[:, j])
+            )
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", UserWarning)
+                rf.fit(X, Y[:, j])
+            oob = np.asarray(rf.oob_prediction_, dtype=np.float64).reshape(-1)
+            # No OOB prediction (in every bootstrap): the column mean, a neutral guess.
+            self.oob_[:, j] = np.where(np.isfinite(oob), oob, Y[:, j].mean())
             self.forests_.append(forest_arrays(rf))
+
+    def _oob_choices(self, X: np.ndarray, costs: np.ndarray) -> np.ndarray:
+        return np.argmin(self.oob_, axis=1)
 
     def predict_costs(self, X: Any) -> np.ndarray:
         """Predicted (transformed) cost of each candidate, ``(n, k)``."""
@@ -297,22 +330,21 @@ class KNNSelector(CostSelector):
 
     registry_name = "knn"
     GRID: ClassVar[list[dict[str, Any]]] = [{"n_neighbors": k} for k in (3, 8, 20)]
+    _FITTED: ClassVar[tuple[str, ...]] = ("k_", "mean_", "std_", "Z_", "logc_")
 
     def __init__(
         self,
         *,
         n_neighbors: int = 8,
         tune: bool = True,
-        inner_folds: int = 3,
         random_state: int | np.random.Generator | None = 0,
     ) -> None:
         self.n_neighbors = n_neighbors
         self.tune = tune
-        self.inner_folds = inner_folds
         self.random_state = random_state
 
     def _fit_costs(self, X: np.ndarray, costs: np.ndarray, **hp: Any) -> None:
-        self.k_ = max(1, min(int(self._hp(hp, "n_neighbors")), X.shape[0]))
+        self.k_ = max(1, min(int(self._hp(hp, "n_neighbors")), X.shape[0] - 1 or 1))
         self.mean_ = X.mean(axis=0)
         sd = X.std(axis=0)
         self.std_ = np.where(sd > 0, sd, 1.0)
@@ -320,11 +352,22 @@ class KNNSelector(CostSelector):
         # log costs: a neighbour's timeout should not drown every other neighbour's runtime.
         self.logc_ = np.log10(costs - min(costs.min(), 0.0) + 1.0)
 
+    def _oob_choices(self, X: np.ndarray, costs: np.ndarray) -> np.ndarray:
+        # Leave-one-out: each training instance's neighbours among the others.
+        if not hasattr(self, "_loo_order") or self._loo_order.shape[0] != X.shape[0]:
+            d2 = self._d2(self.Z_)
+            np.fill_diagonal(d2, np.inf)
+            self._loo_order = np.argsort(d2, axis=1, kind="stable")
+        k = min(self.k_, X.shape[0] - 1)
+        return np.argmin(self.logc_[self._loo_order[:, :k]].mean(axis=1), axis=1)
+
+    def _d2(self, Z: np.ndarray) -> np.ndarray:
+        # |z|^2 + |t|^2 - 2 z.t: one matrix product instead of an (n, m, d) difference array.
+        return (Z * Z).sum(1)[:, None] + (self.Z_ * self.Z_).sum(1)[None, :] - 2.0 * Z @ self.Z_.T
+
     def predict_proba(self, X: Any) -> np.ndarray:
         X = self._validate_predict(X)
-        Z = (X - self.mean_) / self.std_
-        # |z|^2 + |t|^2 - 2 z.t: one matrix product instead of an (n, m, d) difference array.
-        d2 = (Z * Z).sum(1)[:, None] + (self.Z_ * self.Z_).sum(1)[None, :] - 2.0 * Z @ self.Z_.T
+        d2 = self._d2((X - self.mean_) / self.std_)
         nn = np.argsort(d2, axis=1, kind="stable")[:, : self.k_]
         mean = self.logc_[nn].mean(axis=1)
         return _softmax_min(mean, 0.05)
