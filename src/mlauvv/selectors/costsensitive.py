@@ -6,8 +6,9 @@ from the best label, because what matters is how much a wrong choice costs:
 * ``pairwise-rf``: one random-forest classifier per pair of candidates, "which of the two is
   cheaper", each instance weighted by the cost difference (SATzilla 2011, AutoFolio's
   default); the candidate with most votes wins (soft votes break ties);
-* ``regression-rf``: one random-forest regressor per candidate on ``log10`` cost (or the raw
-  cost), the predicted cheapest wins;
+* ``regression-rf``: a random-forest regression of every candidate's ``log10`` cost (or the
+  raw cost) -- one multi-output forest, whose splits serve all candidates at once (k times
+  cheaper than one forest per candidate) --, the predicted cheapest wins;
 * ``knn``: standardised features, the ``n_neighbors`` nearest training instances, the candidate
   with the least mean cost over them wins (ISAC-like, without the clustering step).
 
@@ -229,7 +230,7 @@ class PairwiseRFSelector(CostSelector):
 
 
 class RegressionRFSelector(CostSelector):
-    """One random-forest regressor per candidate on its (log10) cost; the least predicted wins.
+    """A multi-output random forest on the candidates' (log10) costs; the least predicted wins.
 
     ``max_features`` 1/3 of the features per split is Breiman's recommendation for regression
     forests (and keeps a fit affordable on 2 cores).
@@ -270,24 +271,21 @@ class RegressionRFSelector(CostSelector):
         self.shift_ = float(min(costs.min(), 0.0))
         Y = self._transform(costs, self.target_)
         self.scale_ = float(np.std(Y)) or 1.0
-        self.forests_ = []
-        self.oob_ = np.empty_like(Y)
-        for j in range(costs.shape[1]):
-            rf = RandomForestRegressor(
-                n_estimators=int(self.n_estimators),
-                max_features=self.max_features,
-                min_samples_leaf=int(self.min_samples_leaf),
-                random_state=seed + j,
-                oob_score=True,
-                n_jobs=1,
-            )
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", UserWarning)
-                rf.fit(X, Y[:, j])
-            oob = np.asarray(rf.oob_prediction_, dtype=np.float64).reshape(-1)
-            # No OOB prediction (in every bootstrap): the column mean, a neutral guess.
-            self.oob_[:, j] = np.where(np.isfinite(oob), oob, Y[:, j].mean())
-            self.forests_.append(forest_arrays(rf))
+        rf = RandomForestRegressor(
+            n_estimators=int(self.n_estimators),
+            max_features=self.max_features,
+            min_samples_leaf=int(self.min_samples_leaf),
+            random_state=seed,
+            oob_score=True,
+            n_jobs=1,
+        )
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)
+            rf.fit(X, Y)
+        oob = np.asarray(rf.oob_prediction_, dtype=np.float64).reshape(Y.shape)
+        # No OOB prediction (in every bootstrap): the column mean, a neutral guess.
+        self.oob_ = np.where(np.isfinite(oob), oob, Y.mean(axis=0))
+        self.forests_ = forest_arrays(rf)
 
     def _oob_choices(self, X: np.ndarray, costs: np.ndarray) -> np.ndarray:
         return np.argmin(self.oob_, axis=1)
@@ -295,7 +293,7 @@ class RegressionRFSelector(CostSelector):
     def predict_costs(self, X: Any) -> np.ndarray:
         """Predicted (transformed) cost of each candidate, ``(n, k)``."""
         X = self._validate_predict(X)
-        return np.column_stack([forest_predict(f, X)[:, 0] for f in self.forests_])
+        return forest_predict(self.forests_, X)
 
     def predict_proba(self, X: Any) -> np.ndarray:
         return _softmax_min(self.predict_costs(X), 0.1 * self.scale_)
@@ -306,7 +304,7 @@ class RegressionRFSelector(CostSelector):
             "target": self.target_,
             "shift": self.shift_,
             "scale": self.scale_,
-            "forests": [[t.to_json() for t in f] for f in self.forests_],
+            "forest": [t.to_json() for t in self.forests_],
         }
 
     @classmethod
@@ -318,10 +316,7 @@ class RegressionRFSelector(CostSelector):
         sel.target_ = state["target"]
         sel.shift_ = float(state_array(state, "shift", ndim=0))
         sel.scale_ = float(state_array(state, "scale", ndim=0))
-        forests = state.get("forests")
-        if not isinstance(forests, list) or len(forests) != len(sel.classes_):
-            raise ModelFileError("model state: regression-rf needs one forest per class")
-        sel.forests_ = [forest_from_json(f, sel.n_features_in_, 1) for f in forests]
+        sel.forests_ = forest_from_json(state.get("forest"), sel.n_features_in_, len(sel.classes_))
         return sel
 
 

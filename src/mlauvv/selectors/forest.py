@@ -82,12 +82,16 @@ class TreeArrays:
 
 
 def forest_arrays(forest: Any) -> list[TreeArrays]:
-    """The trees of a fitted sklearn forest (classifier or single-output regressor)."""
+    """The trees of a fitted sklearn forest: a single-output classifier (``value`` the class
+    fractions) or a regressor, single- or multi-output (``value`` the outputs' means)."""
     out = []
+    regressor = not hasattr(forest, "classes_")
     for est in forest.estimators_:
         t = est.tree_
-        val = np.asarray(t.value[:, 0, :], dtype=np.float64)
-        if val.shape[1] > 1:  # classifier: counts (old sklearn) or fractions -> fractions
+        if regressor:
+            val = np.asarray(t.value[:, :, 0], dtype=np.float64)
+        else:  # counts (old sklearn) or fractions -> fractions
+            val = np.asarray(t.value[:, 0, :], dtype=np.float64)
             val = val / np.maximum(val.sum(axis=1, keepdims=True), 1e-300)
         out.append(
             TreeArrays(
