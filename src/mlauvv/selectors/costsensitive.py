@@ -31,7 +31,7 @@ from sklearn.ensemble import RandomForestClassifier, RandomForestRegressor
 
 from mlauvv.errors import InputError, ModelFileError
 from mlauvv.selectors.base import SelectorBase, resolve_seed, state_array, state_list
-from mlauvv.selectors.forest import forest_arrays, forest_from_json, forest_predict
+from mlauvv.selectors.forest import FlatForest, forest_arrays, forest_from_json, forest_predict
 
 
 def check_costs(costs: Any, n: int, candidates: Any, who: str) -> tuple[np.ndarray, np.ndarray]:
@@ -116,7 +116,7 @@ class PairwiseRFSelector(CostSelector):
 
     registry_name = "pairwise-rf"
     GRID: ClassVar[list[dict[str, Any]]] = [{"max_features": "sqrt"}, {"max_features": 0.5}]
-    _FITTED: ClassVar[tuple[str, ...]] = ("pairs_", "forests_", "constant_", "oob_")
+    _FITTED: ClassVar[tuple[str, ...]] = ("pairs_", "forests_", "constant_", "oob_", "_flat")
 
     def __init__(
         self,
@@ -136,6 +136,7 @@ class PairwiseRFSelector(CostSelector):
     def _fit_costs(self, X: np.ndarray, costs: np.ndarray, **hp: Any) -> None:
         seed = resolve_seed(self.random_state)
         self.pairs_, self.forests_, self.constant_ = [], [], []
+        self._flat = None
         n = X.shape[0]
         self.oob_ = np.full((n, costs.shape[1] * (costs.shape[1] - 1) // 2), 0.5)
         for q, (a, b) in enumerate(combinations(range(costs.shape[1]), 2)):
@@ -168,8 +169,19 @@ class PairwiseRFSelector(CostSelector):
 
     def _pair_probs(self, X: np.ndarray) -> np.ndarray:
         out = np.empty((X.shape[0], len(self.pairs_)))
-        for q, trees in enumerate(self.forests_):
-            out[:, q] = self.constant_[q] if trees is None else forest_predict(trees, X)[:, 1]
+        fitted = [q for q, f in enumerate(self.forests_) if f is not None]
+        for q, c in enumerate(self.constant_):
+            if self.forests_[q] is None:
+                out[:, q] = c
+        if fitted:
+            # Every pair's trees in one flat forest, walked once (built on first use).
+            if getattr(self, "_flat", None) is None:
+                self._flat = FlatForest([t for q in fitted for t in self.forests_[q]])
+                self._flat_sizes = [len(self.forests_[q]) for q in fitted]
+            v = self._flat.values(X)[:, :, 1]
+            ends = np.cumsum(self._flat_sizes)
+            for q, e, m in zip(fitted, ends, self._flat_sizes, strict=True):
+                out[:, q] = v[:, e - m : e].mean(axis=1)
         return out
 
     def _oob_choices(self, X: np.ndarray, costs: np.ndarray) -> np.ndarray:
@@ -216,6 +228,7 @@ class PairwiseRFSelector(CostSelector):
         ):
             raise ModelFileError("model state: pairwise-rf needs one forest or constant per pair")
         sel.pairs_ = [tuple(p) for p in want]
+        sel._flat = None
         sel.forests_, sel.constant_ = [], []
         for c, f in zip(consts, forests, strict=True):
             if f is None:
@@ -238,7 +251,9 @@ class RegressionRFSelector(CostSelector):
 
     registry_name = "regression-rf"
     GRID: ClassVar[list[dict[str, Any]]] = [{"target": "log"}, {"target": "raw"}]
-    _FITTED: ClassVar[tuple[str, ...]] = ("target_", "shift_", "scale_", "forests_", "oob_")
+    _FITTED: ClassVar[tuple[str, ...]] = (
+        "target_", "shift_", "scale_", "forests_", "oob_", "_flat",
+    )  # fmt: skip
 
     def __init__(
         self,
@@ -286,6 +301,7 @@ class RegressionRFSelector(CostSelector):
         # No OOB prediction (in every bootstrap): the column mean, a neutral guess.
         self.oob_ = np.where(np.isfinite(oob), oob, Y.mean(axis=0))
         self.forests_ = forest_arrays(rf)
+        self._flat = None
 
     def _oob_choices(self, X: np.ndarray, costs: np.ndarray) -> np.ndarray:
         return np.argmin(self.oob_, axis=1)
@@ -293,7 +309,9 @@ class RegressionRFSelector(CostSelector):
     def predict_costs(self, X: Any) -> np.ndarray:
         """Predicted (transformed) cost of each candidate, ``(n, k)``."""
         X = self._validate_predict(X)
-        return forest_predict(self.forests_, X)
+        if getattr(self, "_flat", None) is None:
+            self._flat = FlatForest(self.forests_)
+        return forest_predict(self._flat, X)
 
     def predict_proba(self, X: Any) -> np.ndarray:
         return _softmax_min(self.predict_costs(X), 0.1 * self.scale_)
@@ -317,6 +335,7 @@ class RegressionRFSelector(CostSelector):
         sel.shift_ = float(state_array(state, "shift", ndim=0))
         sel.scale_ = float(state_array(state, "scale", ndim=0))
         sel.forests_ = forest_from_json(state.get("forest"), sel.n_features_in_, len(sel.classes_))
+        sel._flat = None
         return sel
 
 

@@ -105,13 +105,50 @@ def forest_arrays(forest: Any) -> list[TreeArrays]:
     return out
 
 
-def forest_predict(trees: list[TreeArrays], X: np.ndarray) -> np.ndarray:
+class FlatForest:
+    """Many trees (of one or several forests) as one set of arrays, walked all at once.
+
+    One step per tree level for every (row, tree) pair together: a frame's choice costs a few
+    dozen numpy operations however many trees there are, not a Python loop over trees (a
+    pairwise selector over 9 candidates holds 36 forests).
+    """
+
+    def __init__(self, trees: list[TreeArrays]) -> None:
+        sizes = np.array([t.left.size for t in trees])
+        off = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(np.int64)
+
+        def cat(get):
+            return np.concatenate([get(t, o) for t, o in zip(trees, off, strict=True)])
+
+        self.left = cat(lambda t, o: np.where(t.left >= 0, t.left + o, -1))
+        self.right = cat(lambda t, o: np.where(t.left >= 0, t.right + o, -1))
+        self.feature = cat(lambda t, o: np.where(t.left >= 0, t.feature, 0))
+        self.threshold = cat(lambda t, o: t.threshold)
+        self.value = cat(lambda t, o: t.value)
+        self.roots = off
+
+    def leaves(self, X: np.ndarray) -> np.ndarray:
+        """``(n, n_trees)`` leaf indices (sklearn's comparison: ``float32(x) <= threshold``)."""
+        X32 = np.asarray(X, dtype=np.float32).astype(np.float64)
+        node = np.repeat(self.roots[None, :], X32.shape[0], axis=0)
+        rows = np.arange(X32.shape[0])[:, None]
+        while True:
+            lft = self.left[node]
+            inner = lft >= 0
+            if not inner.any():
+                return node
+            go_left = X32[rows, self.feature[node]] <= self.threshold[node]
+            node = np.where(inner, np.where(go_left, lft, self.right[node]), node)
+
+    def values(self, X: np.ndarray) -> np.ndarray:
+        """``(n, n_trees, m)`` leaf values."""
+        return self.value[self.leaves(X)]
+
+
+def forest_predict(trees: list[TreeArrays] | FlatForest, X: np.ndarray) -> np.ndarray:
     """Mean over trees of the leaf values, ``(n, m)``."""
-    X32 = np.asarray(X, dtype=np.float32).astype(np.float64)
-    acc = np.zeros((X.shape[0], trees[0].value.shape[1]))
-    for t in trees:
-        acc += t.predict(X32)
-    return acc / len(trees)
+    flat = trees if isinstance(trees, FlatForest) else FlatForest(trees)
+    return flat.values(X).mean(axis=1)
 
 
 def forest_from_json(doc: Any, n_features: int, width: int) -> list[TreeArrays]:
