@@ -103,10 +103,16 @@ class LockFeatures(Algorithm):
         # Orientation mod 180 in 8 bins: angle in [0, 360) * 8/180 in [0, 16), & 7 folds it.
         obin = ((ang * (8 / 180.0)).astype(np.uint8) & 7).reshape(1, -1)
         strong = (mag > mean).astype(np.uint8).reshape(1, -1)
-        orient = cv2.calcHist([obin], [0], strong, [8], [0, 8]).ravel() if tr > 1e-9 else []
+        orient = (
+            cv2.calcHist([obin], [0], strong, [8], [0, 8]).ravel() if tr > 1e-9 else np.zeros(1)
+        )
         tbin = (np.minimum(mag * (16.0 / scale), 15.0).astype(np.uint8).reshape(1, -1)
                 if scale > 1e-9 else None)  # fmt: skip
-        tex = cv2.calcHist([tbin], [0], None, [16], [0, 16]).ravel() if tbin is not None else []
+        tex = (
+            cv2.calcHist([tbin], [0], None, [16], [0, 16]).ravel()
+            if tbin is not None
+            else np.zeros(1)
+        )
         sx, sy = _self_match(small)
         return np.array(
             [

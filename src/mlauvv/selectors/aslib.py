@@ -26,7 +26,7 @@ from pathlib import Path
 
 import arff
 import numpy as np
-import yaml
+import yaml  # type: ignore[import-untyped]
 
 from mlauvv.errors import ConfigError, DataError
 from mlauvv.selectors.targets import SelectionData

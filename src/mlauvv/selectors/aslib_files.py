@@ -13,7 +13,7 @@ from pathlib import Path
 from typing import Any
 
 import arff
-import yaml
+import yaml  # type: ignore[import-untyped]
 
 from mlauvv.errors import DataError
 
@@ -29,15 +29,19 @@ class ArffTable:
     rows: list[list[Any]]
     lines: list[int]
 
-    def column(self, name: str, *, required: bool = True) -> int | None:
+    def find(self, name: str) -> int | None:
+        """The column of attribute ``name`` (case-insensitive), or None."""
         low = [n.lower() for n in self.names]
-        if name.lower() in low:
-            return low.index(name.lower())
-        if required:
+        return low.index(name.lower()) if name.lower() in low else None
+
+    def column(self, name: str) -> int:
+        """The column of attribute ``name``; a located error when the file lacks it."""
+        c = self.find(name)
+        if c is None:
             raise DataError(
                 f"{self.path.name}: no attribute {name!r} (has {self.names})", path=self.path
             )
-        return None
+        return c
 
     def where(self, row: int, col: int | None = None) -> str:
         """``file, line L[, column C (name)]`` for data row ``row``."""

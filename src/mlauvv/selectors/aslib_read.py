@@ -85,7 +85,7 @@ def step_closure(steps: list[str], graph: dict[str, tuple[list[str], list[str]]]
 
 def _instance_rows(t: ArffTable, ids: dict[str, int] | None, need_all: bool = True):
     """Row -> instance index; refuses an instance not in ``ids`` naming its line."""
-    ci, cr = t.column("instance_id"), t.column("repetition", required=False)
+    ci, cr = t.column("instance_id"), t.find("repetition")
     out = []
     for r, row in enumerate(t.rows):
         inst = str(row[ci])
@@ -109,7 +109,7 @@ def _instance_rows(t: ArffTable, ids: dict[str, int] | None, need_all: bool = Tr
 
 def _runs(t: ArffTable, measure: str):
     ci, ca = t.column("instance_id"), t.column("algorithm")
-    cp, cs = t.column(measure), t.column("runstatus", required=False)
+    cp, cs = t.column(measure), t.find("runstatus")
     insts = list(dict.fromkeys(str(r[ci]) for r in t.rows))
     algos = sorted({str(r[ca]) for r in t.rows})
     ids, aj = {s: i for i, s in enumerate(insts)}, {a: j for j, a in enumerate(algos)}
@@ -123,7 +123,7 @@ def _runs(t: ArffTable, measure: str):
             raise DataError(
                 f"{t.where(r, cs)}: {status!r} is not a runstatus {list(RUNSTATUS)} ({t.path})",
                 path=t.path,
-            )
+            )  # cs is not None here: "ok" is a runstatus
         v = number(t, r, cp)
         ok[i, j] &= status == "ok" and np.isfinite(v)
         total[i, j] += v if np.isfinite(v) else 0.0
@@ -193,7 +193,7 @@ def read_scenario(folder: str | Path) -> Scenario:
     costs = None
     if cpath.is_file() and ptype == "runtime":
         ct = read_arff_table(cpath)
-        steps_here = [s for s in used if ct.column(s, required=False) is not None]
+        steps_here = [s for s in used if ct.find(s) is not None]
         costs = _per_instance(ct, ids, [ct.column(s) for s in steps_here])
         # '?' in feature_costs: the step was not run for that instance, so nothing was paid.
         costs = np.nan_to_num(costs, nan=0.0)
@@ -204,7 +204,7 @@ def read_scenario(folder: str | Path) -> Scenario:
         st = read_arff_table(spath)
         keys = _instance_rows(st, ids)
         for s in used:
-            cs = st.column(s, required=False)
+            cs = st.find(s)
             if cs is None:
                 continue
             need = step_closure([s], graph, dpath)

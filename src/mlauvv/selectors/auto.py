@@ -18,7 +18,7 @@ from mlauvv.selectors.base import SelectorBase, resolve_seed
 from mlauvv.selectors.costsensitive import check_costs
 
 
-def _factories() -> dict[str, type]:
+def _factories() -> dict[str, Any]:
     from mlauvv.selectors.costsensitive import (
         KNNSelector,
         PairwiseRFSelector,

@@ -31,7 +31,13 @@ from sklearn.ensemble import RandomForestClassifier, RandomForestRegressor
 
 from mlauvv.errors import InputError, ModelFileError
 from mlauvv.selectors.base import SelectorBase, resolve_seed, state_array, state_list
-from mlauvv.selectors.forest import FlatForest, forest_arrays, forest_from_json, forest_predict
+from mlauvv.selectors.forest import (
+    FlatForest,
+    TreeArrays,
+    forest_arrays,
+    forest_from_json,
+    forest_predict,
+)
 
 
 def check_costs(costs: Any, n: int, candidates: Any, who: str) -> tuple[np.ndarray, np.ndarray]:
@@ -63,12 +69,13 @@ class CostSelector(SelectorBase):
         self.classes_ = cand
         grid = self.GRID if (self.tune and self.GRID and X.shape[0] >= 4) else [{}]
         self.__dict__.pop("_loo_order", None)  # k-NN's leave-one-out cache, per fit
-        best = None
+        best: tuple[float, dict[str, Any], dict[str, Any]] | None = None
         for g in grid:
             self._fit_costs(X, c, **g)
             score = oob_mean_cost(self._oob_choices(X, c), c)
             if best is None or score < best[0]:
                 best = (score, dict(g), self._fitted())
+        assert best is not None  # the grid has at least one entry
         self.oob_cost_, self.chosen_params_, fitted = best
         self._restore(fitted)
         self.__dict__.pop("_loo_order", None)
@@ -135,8 +142,10 @@ class PairwiseRFSelector(CostSelector):
 
     def _fit_costs(self, X: np.ndarray, costs: np.ndarray, **hp: Any) -> None:
         seed = resolve_seed(self.random_state)
-        self.pairs_, self.forests_, self.constant_ = [], [], []
-        self._flat = None
+        self.pairs_: list[tuple[int, int]] = []
+        self.forests_: list[list[TreeArrays] | None] = []
+        self.constant_: list[float] = []
+        self._flat: FlatForest | None = None
         n = X.shape[0]
         self.oob_ = np.full((n, costs.shape[1] * (costs.shape[1] - 1) // 2), 0.5)
         for q, (a, b) in enumerate(combinations(range(costs.shape[1]), 2)):
@@ -175,10 +184,13 @@ class PairwiseRFSelector(CostSelector):
                 out[:, q] = c
         if fitted:
             # Every pair's trees in one flat forest, walked once (built on first use).
+            trees = [f for f in self.forests_ if f is not None]
             if getattr(self, "_flat", None) is None:
-                self._flat = FlatForest([t for q in fitted for t in self.forests_[q]])
-                self._flat_sizes = [len(self.forests_[q]) for q in fitted]
-            v = self._flat.values(X)[:, :, 1]
+                self._flat = FlatForest([t for f in trees for t in f])
+            flat = self._flat
+            assert flat is not None
+            self._flat_sizes = [len(f) for f in trees]
+            v = flat.values(X)[:, :, 1]
             ends = np.cumsum(self._flat_sizes)
             for q, e, m in zip(fitted, ends, self._flat_sizes, strict=True):
                 out[:, q] = v[:, e - m : e].mean(axis=1)
@@ -227,9 +239,10 @@ class PairwiseRFSelector(CostSelector):
             len(consts) == len(forests) == len(want)
         ):
             raise ModelFileError("model state: pairwise-rf needs one forest or constant per pair")
-        sel.pairs_ = [tuple(p) for p in want]
+        sel.pairs_ = [(int(p[0]), int(p[1])) for p in want]
         sel._flat = None
-        sel.forests_, sel.constant_ = [], []
+        sel.forests_ = []
+        sel.constant_ = []
         for c, f in zip(consts, forests, strict=True):
             if f is None:
                 if not isinstance(c, int | float) or not 0 <= c <= 1:
@@ -300,8 +313,8 @@ class RegressionRFSelector(CostSelector):
         oob = np.asarray(rf.oob_prediction_, dtype=np.float64).reshape(Y.shape)
         # No OOB prediction (in every bootstrap): the column mean, a neutral guess.
         self.oob_ = np.where(np.isfinite(oob), oob, Y.mean(axis=0))
-        self.forests_ = forest_arrays(rf)
-        self._flat = None
+        self.forests_: list[TreeArrays] = forest_arrays(rf)
+        self._flat: FlatForest | None = None
 
     def _oob_choices(self, X: np.ndarray, costs: np.ndarray) -> np.ndarray:
         return np.argmin(self.oob_, axis=1)
@@ -309,9 +322,10 @@ class RegressionRFSelector(CostSelector):
     def predict_costs(self, X: Any) -> np.ndarray:
         """Predicted (transformed) cost of each candidate, ``(n, k)``."""
         X = self._validate_predict(X)
-        if getattr(self, "_flat", None) is None:
-            self._flat = FlatForest(self.forests_)
-        return forest_predict(self._flat, X)
+        flat = getattr(self, "_flat", None)
+        if flat is None:
+            flat = self._flat = FlatForest(self.forests_)
+        return forest_predict(flat, X)
 
     def predict_proba(self, X: Any) -> np.ndarray:
         return _softmax_min(self.predict_costs(X), 0.1 * self.scale_)
@@ -368,12 +382,14 @@ class KNNSelector(CostSelector):
 
     def _oob_choices(self, X: np.ndarray, costs: np.ndarray) -> np.ndarray:
         # Leave-one-out: each training instance's neighbours among the others.
-        if not hasattr(self, "_loo_order") or self._loo_order.shape[0] != X.shape[0]:
+        order: np.ndarray | None = self.__dict__.get("_loo_order")
+        if order is None or order.shape[0] != X.shape[0]:
             d2 = self._d2(self.Z_)
             np.fill_diagonal(d2, np.inf)
-            self._loo_order = np.argsort(d2, axis=1, kind="stable")
+            order = np.argsort(d2, axis=1, kind="stable")
+            self.__dict__["_loo_order"] = order
         k = min(self.k_, X.shape[0] - 1)
-        return np.argmin(self.logc_[self._loo_order[:, :k]].mean(axis=1), axis=1)
+        return np.argmin(self.logc_[order[:, :k]].mean(axis=1), axis=1)
 
     def _d2(self, Z: np.ndarray) -> np.ndarray:
         # |z|^2 + |t|^2 - 2 z.t: one matrix product instead of an (n, m, d) difference array.

@@ -60,6 +60,14 @@ class Scenario:
             self.presolved_cost = np.full(n, np.nan)
         self.cost = self._cost_matrix()
 
+    def _fc(self) -> np.ndarray:
+        assert self.feature_cost is not None  # set in __post_init__
+        return self.feature_cost
+
+    def _pre(self) -> np.ndarray:
+        assert self.presolved_cost is not None  # set in __post_init__
+        return self.presolved_cost
+
     @property
     def runtime(self) -> bool:
         return self.performance_type == "runtime"
@@ -103,11 +111,12 @@ class Scenario:
         base = self.cost[rows, choice]
         if not (features and self.runtime):
             return base
-        fc = self.feature_cost[rows]
+        fc = self._fc()[rows]
         total = np.where(base < self.penalty, base + fc, self.penalty)
-        total = np.where(total > self.cutoff, self.penalty, total)
-        pre = self.presolved_cost[rows]
-        return np.where(np.isfinite(pre), np.where(pre <= self.cutoff, pre, self.penalty), total)
+        total = np.where(total > float(self.cutoff or 0.0), self.penalty, total)
+        pre = self._pre()[rows]
+        cut = float(self.cutoff or 0.0)
+        return np.where(np.isfinite(pre), np.where(pre <= cut, pre, self.penalty), total)
 
     def solved(self, rows: np.ndarray, charged: np.ndarray) -> np.ndarray:
         """Which charged costs are solved runs (runtime) -- all True for quality scenarios."""
@@ -122,8 +131,8 @@ class Scenario:
             algorithms=list(self.algorithms), performance=self.performance[rows],
             ok=self.ok[rows], X=self.X[rows], feature_names=list(self.feature_names),
             folds=self.folds[rows], performance_type=self.performance_type, measure=self.measure,
-            maximize=self.maximize, cutoff=self.cutoff, feature_cost=self.feature_cost[rows],
-            presolved_cost=self.presolved_cost[rows], used_steps=list(self.used_steps),
+            maximize=self.maximize, cutoff=self.cutoff, feature_cost=self._fc()[rows],
+            presolved_cost=self._pre()[rows], used_steps=list(self.used_steps),
             notes=list(self.notes), extras={k: v[rows] for k, v in self.extras.items()},
         )  # fmt: skip
 
