@@ -68,10 +68,13 @@ def main() -> None:
             verdict = ""
             if s.selector in args.selectors and base:
                 verdict = "meets target" if s.closed_gap >= target else "misses target"
-                verdict += "; in time" if s.seconds <= 2 * hi else "; OVER time"
+                verdict += "; in time" if s.seconds <= 2 * hi else "; over time (wall)"
             print(f"   {s.selector:<14} PAR10 {s.cost:10.3f}  solved {s.solved:5d}  "
-                  f"closed gap {s.closed_gap:6.3f}  {s.seconds:6.1f} s  {verdict}")  # fmt: skip
-        print(f"   scenario total {rep.seconds:.1f} s")
+                  f"closed gap {s.closed_gap:6.3f}  {s.seconds:6.1f} s wall "
+                  f"{s.cpu_seconds:6.1f} s CPU  {verdict}")  # fmt: skip
+        cpu = sum(s.cpu_seconds for s in rep.scores)
+        print(f"   scenario total {rep.seconds:.1f} s wall, {cpu:.1f} s CPU (load average "
+              f"{os.getloadavg()[0]:.1f} on {os.cpu_count()} cores)")  # fmt: skip
         out[name] = rep.to_dict()
     if args.json is not None:
         args.json.write_text(json.dumps(out, indent=1), encoding="utf-8")

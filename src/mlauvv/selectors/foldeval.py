@@ -41,6 +41,8 @@ class SelectorScore:
     closed_gap: float
     seconds: float
     choices: dict[str, int] = field(default_factory=dict)
+    cpu_seconds: float = float("nan")
+    """CPU time of this process for the selector (wall time misleads on a shared machine)."""
     extras: dict[str, float] = field(default_factory=dict)
     """Sum over instances of each of the scenario's extra measures (e.g. error_m)."""
 
@@ -77,6 +79,7 @@ class ScenarioReport:
                 "solved": s.solved,
                 "closed_gap": s.closed_gap,
                 "seconds": s.seconds,
+                "cpu_seconds": s.cpu_seconds,
                 "choices": s.choices,
                 **({"extras": s.extras} if s.extras else {}),
             }
@@ -155,7 +158,7 @@ def evaluate_scenario(
     params = params or {}
     scores = []
     for name in dict.fromkeys(selectors):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         charged = np.empty(n)
         chosen = np.empty(n, dtype=np.int64)
         for fi, f in enumerate(folds):
@@ -176,6 +179,7 @@ def evaluate_scenario(
                 solved=int(scen.solved(all_rows, charged).sum()),
                 closed_gap=closed_gap(sbs_mean, vbs_mean, mean),
                 seconds=time.perf_counter() - t0,
+                cpu_seconds=time.process_time() - c0,
                 choices={scen.algorithms[j]: int(c) for j, c in zip(names, counts, strict=True)},
                 extras={k: float(v[all_rows, chosen].sum()) for k, v in scen.extras.items()},
             )
