@@ -39,7 +39,7 @@ def test_one_fold_per_flight_and_a_common_penalty():
 
 
 def test_flights_must_agree():
-    a, b = _flight(1), _flight(2)
+    a = _flight(1)
     with pytest.raises(DataError, match="at least 2 flights"):
         flights_scenario([a], ["A"])
     c = SelectionData.from_table(make_problem(4, seed=3)[0])
