@@ -23,13 +23,14 @@ from typing import Any
 import numpy as np
 
 from mlauvv.datasets.synthetic.camera import CameraEffects, FrameRenderer
+from mlauvv.datasets.synthetic.projection import footprint_radius
 from mlauvv.datasets.synthetic.presets import SyntheticConfig, make_config
 from mlauvv.datasets.synthetic.reference import (
     ReferenceStyle,
     draw_misregistration,
     render_reference,
 )
-from mlauvv.datasets.synthetic.trajectory import Trajectory
+from mlauvv.datasets.synthetic.trajectory import Trajectory, wander
 from mlauvv.datasets.synthetic.world import (
     STREAM_FRAME,
     STREAM_PRIOR,
@@ -44,23 +45,29 @@ from mlauvv.framework.core.types import CameraIntrinsics, Flight, FrameRecord, R
 
 @dataclass(frozen=True, eq=False)
 class FlightTruth:
-    """True state per frame: ``positions (n, 2)`` map metres, ``heading (n,)`` deg,
-    ``altitude (n,)`` m, ``exposure (n,)`` gain."""
+    """True state per frame: ``positions (n, 2)`` map metres (the ground point below the
+    camera), ``heading (n,)`` deg, ``altitude (n,)`` m, ``exposure (n,)`` gain; ``pitch``,
+    ``roll`` ``(n,)`` deg (see :mod:`.projection`; None: level) and ``course (n,)`` deg, the
+    direction of travel (None: the heading)."""
 
     positions: np.ndarray
     heading: np.ndarray
     altitude: np.ndarray
     exposure: np.ndarray
+    pitch: np.ndarray | None = None
+    roll: np.ndarray | None = None
+    course: np.ndarray | None = None
 
+    def attitude(self, i: int) -> tuple[float, float]:
+        """``(pitch, roll)`` of frame ``i`` in degrees."""
+        p = 0.0 if self.pitch is None else float(self.pitch[i])
+        r = 0.0 if self.roll is None else float(self.roll[i])
+        return p, r
 
-def _wander(
-    rng: np.random.Generator, t: np.ndarray, amplitude: float, periods: tuple[float, float]
-) -> np.ndarray:
-    """A slow, smooth seeded wiggle of about ``amplitude``: three sinusoids of random period."""
-    p = rng.uniform(*periods, 3)
-    phase = rng.uniform(0, 2 * math.pi, 3)
-    w = np.sin(2 * math.pi * t[:, None] / p[None, :] + phase[None, :]).sum(axis=1)
-    return amplitude * w / math.sqrt(1.5 * 3)
+    def motion_angle(self, i: int) -> float:
+        """Direction of travel in the image of frame ``i``: degrees clockwise from image up."""
+        c = self.heading[i] if self.course is None else self.course[i]
+        return float(c - self.heading[i])
 
 
 def _truth(seed: int, cfg: SyntheticConfig, world: World) -> FlightTruth:
@@ -79,20 +86,56 @@ def _truth(seed: int, cfg: SyntheticConfig, world: World) -> FlightTruth:
         )
     xy, course = path.sample(cfg.speed * t)
     # Fixed draw order, independent of n_frames: a shorter flight is a prefix of a longer one.
-    side = _wander(rng, t, cfg.cross_track_m, (30, 150))
-    yaw = _wander(rng, t, cfg.yaw_jitter_deg, (15, 90))
-    alt = cfg.altitude + _wander(rng, t, cfg.altitude_jitter_m, (20, 120))
-    exposure = 1.0 + _wander(rng, t, cfg.exposure_jitter, (10, 60))
+    side = wander(rng, t, cfg.cross_track_m, (30, 150))
+    yaw = wander(rng, t, cfg.yaw_jitter_deg, (15, 90))
+    alt = cfg.altitude + wander(rng, t, cfg.altitude_jitter_m, (20, 120))
+    exposure = 1.0 + wander(rng, t, cfg.exposure_jitter, (10, 60))
+    # Drawn after the older quantities, so that adding attitude changed none of them.
+    pitch = wander(rng, t, cfg.pitch_jitter_deg, (8, 40))
+    roll = wander(rng, t, cfg.roll_jitter_deg, (8, 40))
     c = np.radians(course)
     left = np.column_stack([-np.cos(c), np.sin(c)])
     e0, n0 = world.config.origin
     pos = xy + side[:, None] * left + np.array([e0, n0])
-    return FlightTruth(pos, (course + yaw) % 360.0, alt, exposure)
+    return FlightTruth(pos, (course + yaw) % 360.0, alt, exposure, pitch, roll, course % 360.0)
+
+
+def draw_priors(seed: int, truth: FlightTruth, cfg: Any) -> tuple[list[float], list]:
+    """The altitude and heading PRIORS of every frame: the truth plus the errors of ``cfg``.
+
+    Altitude: ``truth + altitude_prior_bias_m + altitude_prior_std_m * N(0, 1)`` (a barometer
+    offset and its noise). Heading: ``truth + heading_prior_std_deg * N(0, 1)`` (a compass), or
+    None for every frame when ``cfg.heading_prior`` is False. Each frame draws from its own
+    ``(seed, STREAM_PRIOR, i)`` stream, in the same order whatever the options.
+    """
+    alts, heads = [], []
+    for i in range(len(truth.heading)):
+        prior = stream_rng(seed, STREAM_PRIOR, i)
+        alt = float(truth.altitude[i]) + cfg.altitude_prior_bias_m
+        alts.append(alt + cfg.altitude_prior_std_m * prior.standard_normal())
+        head = (float(truth.heading[i]) + cfg.heading_prior_std_deg * prior.standard_normal()) % 360
+        heads.append(head if cfg.heading_prior else None)
+    low = [i for i, a in enumerate(alts) if not a > 0]
+    if low:
+        raise ConfigError(
+            f"priors: altitude prior of frame {low[0]} is {alts[low[0]]:.2f} m (not above ground); "
+            "lower the altitude bias or noise"
+        )
+    return alts, heads
+
+
+def max_tilt(truth: FlightTruth) -> float:
+    """Largest absolute roll or pitch (deg) of a flight."""
+    tilts = [np.abs(a).max() for a in (truth.pitch, truth.roll) if a is not None and len(a)]
+    return float(max(tilts, default=0.0))
 
 
 def _check_inside(truth: FlightTruth, world: World, camera: CameraIntrinsics) -> None:
     e0, n0, e1, n1 = world.extent()
     half = 0.5 * math.hypot(camera.width, camera.height) * truth.altitude / camera.fx
+    tilt = max_tilt(truth)
+    if tilt > 0:
+        half = np.maximum(half, footprint_radius(1.0, camera, tilt) * truth.altitude)
     p = truth.positions
     bad = (
         (p[:, 0] - half < e0)
@@ -167,9 +210,9 @@ def render_flight(
     truth = _truth(seed, cfg, world)
     _check_inside(truth, world, camera)
     n = cfg.n_frames
+    alt_prior, head_prior = draw_priors(seed, truth, cfg)
     records = []
     for i in range(n):
-        prior = stream_rng(seed, STREAM_PRIOR, i)
         pos = (float(truth.positions[i, 0]), float(truth.positions[i, 1]))
         head, alt = float(truth.heading[i]), float(truth.altitude[i])
         label = world.frame_label(pos, head, alt, camera, min_fraction=cfg.label_min_fraction)
@@ -178,8 +221,8 @@ def render_flight(
                 index=i,
                 timestamp=i * cfg.frame_interval,
                 camera=camera,
-                altitude=alt + cfg.altitude_prior_std_m * prior.standard_normal(),
-                heading=(head + cfg.heading_prior_std_deg * prior.standard_normal()) % 360.0,
+                altitude=alt_prior[i],
+                heading=head_prior[i],
                 position=pos,
                 label=label,
                 name=f"frame_{i:05d}",
@@ -194,7 +237,9 @@ def render_flight(
         cfg.color,
     )
     shift = draw_misregistration(style, stream_rng(seed, STREAM_REFERENCE, 0))
-    effects = CameraEffects(cfg.noise_std, cfg.blur_sigma, cfg.vignetting, cfg.detail, cfg.color)
+    effects = CameraEffects(
+        cfg.noise_std, cfg.blur_sigma, cfg.vignetting, cfg.detail, cfg.color, cfg.motion_blur_px
+    )
     renderer: list[FrameRenderer] = []
 
     def load(rec: FrameRecord) -> np.ndarray:
@@ -208,11 +253,15 @@ def render_flight(
                 )
             )
         pos = (truth.positions[i, 0], truth.positions[i, 1])
+        pitch, roll = truth.attitude(i)
         return renderer[0].render(
             pos,
             float(truth.heading[i]),
             float(truth.altitude[i]),
             exposure=float(truth.exposure[i]),
+            pitch=pitch,
+            roll=roll,
+            motion_angle_deg=truth.motion_angle(i),
             rng=stream_rng(seed, STREAM_FRAME, i),
         )
 

@@ -58,6 +58,17 @@ class SyntheticConfig:
     """White noise of the heading prior (compass) around the true heading."""
     altitude_prior_std_m: float = 0.5
     """White noise of the altitude prior (barometer) around the true altitude."""
+    altitude_prior_bias_m: float = 0.0
+    """Constant offset of the altitude prior from the true altitude (a barometer's error, or
+    ground higher than the take-off point); negative: the prior says lower than truth."""
+    heading_prior: bool = True
+    """Write heading priors; False: no heading at all (None on every frame, no CSV column)."""
+    pitch_jitter_deg: float = 0.0
+    """Amplitude of the slow true-pitch wander (deg, nose up positive); 0: a level camera."""
+    roll_jitter_deg: float = 0.0
+    """Amplitude of the slow true-roll wander (deg, right wing down positive)."""
+    motion_blur_px: tuple[float, float] = (0.0, 0.0)
+    """Per-frame motion-blur length range (px) along the direction of travel."""
     exposure_jitter: float = 0.08
     """Amplitude of the slow auto-exposure gain wander (relative)."""
     noise_std: float = 2.0
@@ -86,6 +97,11 @@ class SyntheticConfig:
             raise ConfigError(
                 f"synthetic: frame size must be at least 8x8, got {self.width}x{self.height}"
             )
+        if max(self.pitch_jitter_deg, self.roll_jitter_deg) > 20:
+            raise ConfigError(
+                "synthetic: pitch_jitter_deg and roll_jitter_deg must be <= 20 deg (the wander "
+                "peaks at about 1.4x its amplitude)"
+            )
         if not 0 < self.label_min_fraction <= 1:
             raise ConfigError(
                 f"synthetic: label_min_fraction must be in (0, 1], got {self.label_min_fraction}"
@@ -97,6 +113,8 @@ class SyntheticConfig:
             "heading_prior_std_deg",
             "altitude_prior_std_m",
             "exposure_jitter",
+            "pitch_jitter_deg",
+            "roll_jitter_deg",
         ):
             if getattr(self, k) < 0:
                 raise ConfigError(f"synthetic: {k} must be >= 0, got {getattr(self, k)}")
@@ -271,8 +289,9 @@ def make_config(preset: str = "default", **overrides: Any) -> SyntheticConfig:
         else:
             valid = ", ".join(sorted(top | world_keys | {"waypoints", "world", "trajectory"}))
             raise ConfigError(f"synthetic: unknown option {key!r}; valid: {valid}")
-    if "blur_sigma" in flight_kw:
-        flight_kw["blur_sigma"] = tuple(float(v) for v in flight_kw["blur_sigma"])
+    for key in ("blur_sigma", "motion_blur_px"):
+        if key in flight_kw:
+            flight_kw[key] = tuple(float(v) for v in flight_kw[key])
     if world_kw:
         flight_kw["world"] = dataclasses.replace(flight_kw.get("world", cfg.world), **world_kw)
     return dataclasses.replace(cfg, **flight_kw)

@@ -98,3 +98,15 @@ def lawnmower(
     return Trajectory(
         tuple((float(x), float(y)) for x, y in pts), turn_radius=min(8.0, spacing / 2.5)
     )
+
+
+def wander(
+    rng: np.random.Generator, t: np.ndarray, amplitude: float, periods: tuple[float, float]
+) -> np.ndarray:
+    """A slow, smooth seeded wiggle of about ``amplitude``: three sinusoids of random period
+    (seconds, drawn in ``periods``) over the times ``t``. Always draws the same numbers, so that
+    an amplitude of 0 does not shift what ``rng`` draws next."""
+    p = rng.uniform(*periods, 3)
+    phase = rng.uniform(0, 2 * math.pi, 3)
+    w = np.sin(2 * math.pi * t[:, None] / p[None, :] + phase[None, :]).sum(axis=1)
+    return amplitude * w / math.sqrt(1.5 * 3)
