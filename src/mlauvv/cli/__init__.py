@@ -67,6 +67,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "mlauvv.cli.lut_cmd",
     "mlauvv.cli.flight_cmd",
     "mlauvv.cli.flight_import_cmd",
+    "mlauvv.cli.flight_render_cmd",
     "mlauvv.cli.evaluate_cmd",
     "mlauvv.cli.select_cmd",
     "mlauvv.cli.land_cmd",

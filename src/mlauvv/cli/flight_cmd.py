@@ -1,7 +1,7 @@
 """``mlauvv flight ...``: inspect and import flight folders.
 
-``flight_app`` is the sub-app with ``flight info`` and ``flight render``; other modules add
-their own commands to it (``flight import`` lives in its own module).
+``flight_app`` is the sub-app with ``flight info``; other modules add their own commands to it
+(``flight import`` and ``flight render`` live in their own modules).
 """
 
 from __future__ import annotations
@@ -54,82 +54,6 @@ def info_command(
     for w in caught:
         console.print(f"[yellow]warning:[/] {escape(str(w.message))}", highlight=False)
     console.print(f"[green]ok[/]: {len(flight.records)} frames readable")
-
-
-@flight_app.command("render")
-def render_command(
-    out: Path = typer.Option(..., "--out", "-o", help="Folder to write the flight into."),
-    seed: int = typer.Option(0, "--seed", help="World and flight seed (>= 0)."),
-    frames: int | None = typer.Option(
-        None, "--frames", "-n", help="Number of frames (default: the preset's)."
-    ),
-    preset: str = typer.Option(
-        "default", "--preset", "-p", help="Synthetic preset: default, small, straight, lawnmower."
-    ),
-    image_format: str = typer.Option("png", "--format", help="Frame image format (png or jpg)."),
-    force: bool = typer.Option(False, "--force", help="Replace a flight already in --out."),
-) -> None:
-    """Render a synthetic flight (world, reference, frames, truth) into a flight folder."""
-    from mlauvv.datasets.folder import IMAGE_FORMATS, write_flight_folder
-    from mlauvv.datasets.manifest import MANIFEST_NAME
-    from mlauvv.datasets.synthetic import render_flight
-    from mlauvv.errors import ConfigError, DataError
-    from mlauvv.framework.core.types import LAND_COVER_CLASSES
-
-    # Refuse bad options before the slow part (painting the world) rather than after it.
-    if image_format.lower().lstrip(".") not in IMAGE_FORMATS:
-        raise ConfigError(
-            f"unknown image format {image_format!r}; valid: {', '.join(IMAGE_FORMATS)}"
-        )
-    if (out / MANIFEST_NAME).exists() and not force:
-        raise DataError(
-            f"{out} already holds a flight ({MANIFEST_NAME}); pass --force to replace it",
-            path=out / MANIFEST_NAME,
-        )
-    flight = render_flight(seed=seed, n_frames=frames, preset=preset)
-    with console.status("painting the world and the reference"):
-        _ = flight.reference
-    from mlauvv.framework.core import safeio
-
-    with safeio.claim_outputs([out / MANIFEST_NAME]), safeio.graceful_interrupts():
-        # Rendered into a folder beside --out and moved in when complete (or interrupted after a
-        # whole frame): a failed render leaves the flight that was there.
-        stage = safeio.staging_folder(out)
-        try:
-            with progress_bar() as bar:
-                task = bar.add_task("rendering frames", total=len(flight.records))
-                write_flight_folder(
-                    flight,
-                    stage,
-                    image_format=image_format,
-                    progress=lambda i, n: bar.update(task, completed=i),
-                )
-        except BaseException:
-            import shutil
-
-            shutil.rmtree(stage, ignore_errors=True)
-            raise
-        sig = safeio.interrupt_signal()
-        dest = out
-        if sig is not None and (out / MANIFEST_NAME).exists():
-            dest = out.with_name(out.name + ".interrupted")
-        safeio.move_into(stage, dest, stale=["frames/[0-9][0-9][0-9][0-9][0-9][0-9].*"],
-                         last=MANIFEST_NAME)  # fmt: skip
-        manifest = dest / MANIFEST_NAME
-        if sig is not None:
-            from mlauvv.datasets.folder import load_flight
-
-            n = len(load_flight(manifest).records)
-            raise safeio.Interrupted(
-                sig, f"stopped after {n} of {len(flight.records)} frames; kept flight {manifest} "
-                f"({n} frames, readable)",
-            )  # fmt: skip
-    labels = Counter(r.label for r in flight.records)
-    console.print(
-        f"[green]wrote[/] {manifest}: {len(flight.records)} frames, preset {preset}, seed {seed}; "
-        "labels " + ", ".join(f"{k} {labels.get(k, 0)}" for k in LAND_COVER_CLASSES),
-        highlight=False,
-    )
 
 
 def summary_table(flight, sizes: list[tuple[int, int]]) -> Table:

@@ -81,6 +81,54 @@ class FactoryFlightSource:
         return self.factory()
 
 
+@dataclass(frozen=True)
+class OvermapFlightSource:
+    """A flight rendered over orthophoto ``world`` with ``reference`` as its map (see
+    :mod:`mlauvv.datasets.overmap`); ``options`` are ``(name, value)`` pairs of its config."""
+
+    world: str
+    reference: str
+    seed: int = 0
+    options: tuple[tuple[str, Any], ...] = ()
+
+    @property
+    def key(self) -> str:
+        opts = ":".join(f"{k}={v}" for k, v in self.options)
+        return f"overmap:{Path(self.world).resolve()}:{Path(self.reference).resolve()}:{self.seed}:{opts}"
+
+    def open(self) -> Flight:
+        from mlauvv.datasets.overmap import render_overmap
+
+        return render_overmap(self.world, self.reference, seed=self.seed, **dict(self.options))
+
+
+def parse_overmap_source(text: str) -> OvermapFlightSource:
+    """``overmap:WORLD:REFERENCE[:seed=S][:NAME=VALUE...]`` (NAME: an ``OvermapConfig`` field,
+    ``frames`` for ``n_frames``, or ``gsd``; tuples as ``lo,hi``)."""
+    from mlauvv.datasets.overmap import option_value
+
+    parts = text.split(":")[1:]
+    form = "overmap:WORLD:REFERENCE[:seed=S][:NAME=VALUE...]"
+    if len(parts) < 2 or not parts[0] or not parts[1]:
+        raise ConfigError(f"flight {text!r}: expected {form}")
+    seed, options = 0, []
+    for item in parts[2:]:
+        name, eq, value = item.partition("=")
+        if not eq or not name:
+            raise ConfigError(f"flight {text!r}: {item!r} is not NAME=VALUE (form {form})")
+        name = {"frames": "n_frames"}.get(name.strip(), name.strip())
+        if name == "seed":
+            try:
+                seed = int(value)
+            except ValueError:
+                raise ConfigError(
+                    f"flight {text!r}: seed must be an integer, got {value!r}"
+                ) from None
+            continue
+        options.append((name, option_value(name, value.strip())))
+    return OvermapFlightSource(parts[0], parts[1], seed, tuple(options))
+
+
 def parse_flight_source(text: str, *, regs: Registries | None = None) -> FlightSource:
     """The source of a flight spec: ``synthetic:SEED[:PRESET[:N_FRAMES]]``, a flight folder
     path, or whatever a ``flights`` plugin with a ``source`` method accepts (the first reader

@@ -99,7 +99,9 @@ class OvermapConfig:
             if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
                 raise ConfigError(f"overmap: {k} must be a positive number, got {v!r}")
         if self.width < 16 or self.height < 16:
-            raise ConfigError(f"overmap: frame size must be >= 16x16, got {self.width}x{self.height}")
+            raise ConfigError(
+                f"overmap: frame size must be >= 16x16, got {self.width}x{self.height}"
+            )
         if self.trajectory not in TRAJECTORIES:
             raise ConfigError(
                 f"overmap: unknown trajectory {self.trajectory!r}; valid: {', '.join(TRAJECTORIES)}"
@@ -169,6 +171,31 @@ def make_overmap_config(**options: Any) -> OvermapConfig:
     return OvermapConfig(**opts)
 
 
+def option_value(name: str, text: str) -> Any:
+    """``text`` as the type of :class:`OvermapConfig` field ``name`` (or ``gsd``), for option
+    strings such as ``altitude=600`` or ``motion_blur_px=0,2``."""
+    defaults = {f.name: f.default for f in dataclasses.fields(OvermapConfig)} | {"gsd": 1.0}
+    if name not in defaults:
+        raise ConfigError(f"overmap: unknown option {name!r}; valid: {', '.join(sorted(defaults))}")
+    kind = defaults[name]
+    try:
+        if isinstance(kind, bool):
+            if text.lower() not in ("true", "false", "1", "0", "yes", "no"):
+                raise ValueError(text)
+            return text.lower() in ("true", "1", "yes")
+        if isinstance(kind, tuple):
+            return tuple(float(v) for v in text.split(","))
+        if isinstance(kind, int):
+            return int(text)
+        if isinstance(kind, float):
+            return float(text)
+    except ValueError:
+        raise ConfigError(
+            f"overmap: option {name}={text!r} is not a {type(kind).__name__}"
+        ) from None
+    return text
+
+
 class OvermapFlight(Flight):
     """A :class:`Flight` rendered over an orthophoto; adds ``truth``, ``config``, ``seed``."""
 
@@ -232,7 +259,7 @@ def crop_reference(ref: ReferenceMap, box: tuple[float, float, float, float]) ->
     h, w = ref.shape
     x0, y0 = max(0, math.floor(float(c0) + 0.5)), max(0, math.floor(float(r0) + 0.5))
     x1, y1 = min(w, math.ceil(float(c1) + 0.5)), min(h, math.ceil(float(r1) + 0.5))
-    a, d, b, e, c, f = ref.transform
+    a, d, b, e, _, _ = ref.transform
     east, north = ref.pixel_to_map(x0, y0)
     valid = None if ref.valid is None else ref.valid[y0:y1, x0:x1].copy()
     return ReferenceMap(
@@ -391,6 +418,8 @@ def write_truth_csv(truth: FlightTruth, path: str | Path) -> Path:
     }
     lines = [",".join(cols)]
     for i in range(n):
-        lines.append(",".join(str(int(v[i])) if k == "index" else repr(float(v[i])) for k, v in cols.items()))
+        lines.append(
+            ",".join(str(int(v[i])) if k == "index" else repr(float(v[i])) for k, v in cols.items())
+        )
     p.write_text("\n".join(lines) + "\n", encoding="utf-8")
     return p

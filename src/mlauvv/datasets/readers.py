@@ -20,7 +20,12 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from mlauvv.datasets.flightsource import FolderFlightSource, SyntheticFlightSource
+from mlauvv.datasets.flightsource import (
+    FolderFlightSource,
+    OvermapFlightSource,
+    SyntheticFlightSource,
+    parse_overmap_source,
+)
 from mlauvv.datasets.sources import SourcePose, looks_like_pose_log, read_gps_csv, used_columns
 from mlauvv.errors import ConfigError
 from mlauvv.framework.core.base import Algorithm
@@ -53,6 +58,17 @@ class SyntheticFlights(Algorithm):
         return SyntheticFlightSource(seed=seed, preset=preset, n_frames=n)
 
 
+class OvermapFlights(Algorithm):
+    """``overmap:WORLD:REFERENCE[:seed=S][:NAME=VALUE...]``: a flight rendered over orthophoto
+    WORLD with REFERENCE (another date) as its map (:mod:`mlauvv.datasets.overmap`)."""
+
+    def accepts(self, spec: str | Path) -> bool:
+        return isinstance(spec, str) and spec.startswith("overmap:")
+
+    def source(self, spec: str) -> OvermapFlightSource:
+        return parse_overmap_source(spec)
+
+
 class FolderFlights(Algorithm):
     """A flight folder (or its ``flight.toml``); the fallback for any other spec."""
 
@@ -82,5 +98,8 @@ class GpsCsvPoses(Algorithm):
 @hookimpl
 def mlauvv_register(registrar) -> None:
     registrar.add("flights", "synthetic", SyntheticFlights, "synthetic:SEED[:PRESET[:N_FRAMES]]")
+    registrar.add(
+        "flights", "overmap", OvermapFlights, "overmap:WORLD:REFERENCE[:seed=S][:NAME=VALUE...]"
+    )
     registrar.add("flights", "folder", FolderFlights, "a flight folder or its flight.toml")
     registrar.add("flights", "gps-csv", GpsCsvPoses, "pose log: CSV of file names and UTM/GPS")

@@ -178,11 +178,14 @@ class FrameRenderer:
         g = frame_to_ground_homography(
             position, heading, altitude, self.camera, pitch=pitch, roll=roll
         )
-        return ground_to_raster(
-            r.gsd if raster_gsd is None else raster_gsd,
-            r.west if west is None else west,
-            r.north if north is None else north,
-        ) @ g
+        return (
+            ground_to_raster(
+                r.gsd if raster_gsd is None else raster_gsd,
+                r.west if west is None else west,
+                r.north if north is None else north,
+            )
+            @ g
+        )
 
     def _level(self, altitude: float) -> tuple[int, np.ndarray, np.ndarray]:
         """``(k, src, amp)``: the pyramid level ``k`` whose GSD the frame's does not undersample."""

@@ -23,8 +23,8 @@ from typing import Any
 import numpy as np
 
 from mlauvv.datasets.synthetic.camera import CameraEffects, FrameRenderer
-from mlauvv.datasets.synthetic.projection import footprint_radius
 from mlauvv.datasets.synthetic.presets import SyntheticConfig, make_config
+from mlauvv.datasets.synthetic.projection import footprint_radius
 from mlauvv.datasets.synthetic.reference import (
     ReferenceStyle,
     draw_misregistration,
