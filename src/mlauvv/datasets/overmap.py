@@ -271,7 +271,8 @@ def crop_reference(ref: ReferenceMap, box: tuple[float, float, float, float]) ->
     )
 
 
-def _world_raster(world: ReferenceMap, color: bool) -> WorldRaster:
+def as_world_raster(world: ReferenceMap, color: bool) -> WorldRaster:
+    """A north-up orthophoto as the raster the synthetic camera samples (no procedural detail)."""
     a, _, _, e, c, f = world.transform
     image = world.image
     if color and image.ndim == 2:
@@ -358,7 +359,7 @@ def render_overmap(
         if not 0 <= i < n:
             raise InputError(f"overmap flight: no frame {i} (flight has {n})")
         if not renderer:
-            renderer.append(FrameRenderer(_world_raster(w, cfg.color), cam, cfg.effects()))
+            renderer.append(FrameRenderer(as_world_raster(w, cfg.color), cam, cfg.effects()))
         pitch, roll = truth.attitude(i)
         return renderer[0].render(
             (float(truth.positions[i, 0]), float(truth.positions[i, 1])),
