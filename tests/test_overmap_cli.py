@@ -42,9 +42,20 @@ SMALL = ["--altitude", "100", "--focal", "200", "--speed", "10", "--frames", "6"
 
 def render(tmp_path: Path, pair, *extra: str) -> tuple[int, Path]:
     out = tmp_path / "flight"
+    world, ref = str(pair[0]), str(pair[1])
     code = main(
-        ["flight", "render", "--world", str(pair[0]), "--reference", str(pair[1])]
-        + ["--out", str(out), *SMALL, *extra]
+        [
+            "flight",
+            "render",
+            "--world",
+            world,
+            "--reference",
+            ref,
+            "--out",
+            str(out),
+            *SMALL,
+            *extra,
+        ]
     )
     return code, out
 
@@ -79,9 +90,10 @@ def test_render_fly_and_evaluate_a_flight_folder_end_to_end(tmp_path, pair, caps
         assert np.array_equal(a.image, b.image)
         assert a.position == pytest.approx(b.position) and a.heading == pytest.approx(b.heading)
         assert a.altitude == pytest.approx(b.altitude)
+    # World and reference cover the same ground: the reference is the second file, whole.
     ref_file = cv2.imread(str(pair[1]), cv2.IMREAD_GRAYSCALE)
-    c, r = (int(round(float(v))) for v in flight.reference.map_to_pixel(WEST + 0.5, NORTH - 0.5))
-    assert np.array_equal(flight.reference.gray[r:, c:], ref_file[: flight.reference.shape[0]])
+    assert np.array_equal(flight.reference.gray, ref_file)
+    assert flight.reference.transform == pytest.approx((GSD, 0, 0, -GSD, WEST + 0.5, NORTH - 0.5))
     with (out / "truth.csv").open() as fh:
         truth = list(csv.DictReader(fh))
     assert [float(t["easting"]) for t in truth] == pytest.approx(flight.positions()[:, 0])
