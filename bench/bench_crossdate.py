@@ -47,10 +47,10 @@ import numpy as np
 from mlauvv.cli.fly_cmd import make_chooser
 from mlauvv.datasets.overmap import make_overmap_config, render_overmap
 from mlauvv.datasets.synthetic import render_flight
-from mlauvv.framework.evaluate import evaluate_flight
-from mlauvv.framework.flyrun import FlyConfig, run_fly
-from mlauvv.framework.pipeline import PRESETS, PipelineSpec, expand_pipelines
-from mlauvv.framework.registry import registries
+from mlauvv.framework.core.registry import registries
+from mlauvv.framework.evaluation.evaluate import evaluate_flight
+from mlauvv.framework.evaluation.pipeline import PRESETS, PipelineSpec, expand_pipelines
+from mlauvv.framework.navigation.fly import FlyConfig, run_fly
 
 WITHIN_M = 15.0
 PRIOR_OFFSET_M = 20.0

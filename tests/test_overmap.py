@@ -14,6 +14,7 @@ import cv2
 import numpy as np
 import pytest
 
+from mlauvv.datasets.flightsource import OvermapFlightSource, parse_flight_source
 from mlauvv.datasets.overmap import as_world_raster, crop_reference, overlap, render_overmap
 from mlauvv.datasets.synthetic import FrameRenderer, World, WorldConfig, frame_to_raster_matrix
 from mlauvv.datasets.synthetic.camera import CameraEffects
@@ -23,8 +24,7 @@ from mlauvv.datasets.synthetic.projection import (
     principal_ground_point,
 )
 from mlauvv.errors import ConfigError, GeoreferenceError
-from mlauvv.framework.flightsource import OvermapFlightSource, parse_flight_source
-from mlauvv.framework.types import CameraIntrinsics, ReferenceMap
+from mlauvv.framework.core.types import CameraIntrinsics, ReferenceMap
 
 WEST, NORTH = 500000.0, 4000000.0
 CLEAN = dict(

@@ -14,7 +14,7 @@ import pytest
 from mlauvv.cli import main
 from mlauvv.datasets import load_flight
 from mlauvv.datasets.overmap import render_overmap
-from mlauvv.framework.evaluate import evaluate_flight
+from mlauvv.framework.evaluation.evaluate import evaluate_flight
 from test_overmap import texture
 
 WEST, NORTH, GSD = 600000.0, 5000000.0, 1.0

@@ -162,7 +162,7 @@ def render_command(
             progress=lambda i, n: bar.update(task, completed=i),
         )
     write_truth_csv(flight.truth, out / "truth.csv")
-    from mlauvv.framework.types import LAND_COVER_CLASSES
+    from mlauvv.framework.core.types import LAND_COVER_CLASSES
 
     labels = Counter(r.label for r in flight.records if r.label)
     tail = ""

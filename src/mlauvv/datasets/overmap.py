@@ -2,7 +2,7 @@
 
 ``render_overmap(world, reference, seed=1, altitude=600)`` flies a seeded trajectory over
 ``world`` (a north-up GeoTIFF or world-filed image, e.g. NAIP 2010) and returns a lazy
-:class:`~mlauvv.framework.types.Flight` whose reference is ``reference`` (the same place on
+:class:`~mlauvv.framework.core.types.Flight` whose reference is ``reference`` (the same place on
 another date, e.g. NAIP 2020) cropped to the overlap of both, keeping its own pixel grid so its
 georeference stays exact. Frames are rendered on access by the synthetic world's camera
 (:class:`~mlauvv.datasets.synthetic.camera.FrameRenderer`): perspective roll and pitch, optical
@@ -40,7 +40,7 @@ from mlauvv.datasets.synthetic.world import (
     stream_rng,
 )
 from mlauvv.errors import ConfigError, DataError, GeoreferenceError, InputError
-from mlauvv.framework.types import CameraIntrinsics, Flight, FrameRecord, ReferenceMap
+from mlauvv.framework.core.types import CameraIntrinsics, Flight, FrameRecord, ReferenceMap
 
 WANDER_PEAK = 3 / math.sqrt(4.5)
 """The wander of amplitude 1 never exceeds this (three unit sinusoids over sqrt(4.5))."""
@@ -208,7 +208,7 @@ class OvermapFlight(Flight):
 
 def load_image(path: str | Path, role: str) -> ReferenceMap:
     """A georeferenced image for ``role`` ("world" or "reference"); errors name the role."""
-    from mlauvv.framework.georef import read_reference
+    from mlauvv.framework.core.georef import read_reference
 
     p = Path(path)
     if not p.is_file():

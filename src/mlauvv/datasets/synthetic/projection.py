@@ -1,6 +1,7 @@
 """Perspective camera over flat ground: the homography of a tilted frame.
 
-A nadir frame maps to the ground by an affine map (:func:`mlauvv.framework.geometry.image_to_ground`);
+A nadir frame maps to the ground by an affine map
+(:func:`mlauvv.framework.core.geometry.image_to_ground`);
 a frame taken with the airframe rolled or pitched does not: its footprint is a trapezoid and
 the point under the principal point is no longer the point under the camera. This module gives
 the exact pinhole homography for a camera at height ``altitude`` above flat ground.
