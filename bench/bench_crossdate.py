@@ -56,7 +56,7 @@ WITHIN_M = 15.0
 PRIOR_OFFSET_M = 20.0
 NAIP = {"2010": "m_4709963_se_14_1_20100629.tif", "2020": "m_4709963_se_14_1_20200831.tif"}
 PAIRS = ("naip-2010-2020", "naip-2020-2010", "synthetic")
-SYNTHETIC_WORLD = {"width_m": 2000.0, "height_m": 1500.0, "gsd": 1.0}
+SYNTHETIC_WORLD = {"width_m": 2500.0, "height_m": 1500.0, "gsd": 1.0}
 
 
 def data_dir(given: str | None) -> Path | None:
@@ -272,7 +272,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", default="1,2")
     ap.add_argument("--altitudes", default="300,600,1000")
-    ap.add_argument("--frames", type=int, default=50)
+    ap.add_argument("--frames", type=int, default=30)
     ap.add_argument("--pairs", default=",".join(PAIRS))
     ap.add_argument("-p", "--pipelines", default="", help="more pipelines or presets")
     ap.add_argument("--only", action="store_true", help="only the -p pipelines")
