@@ -151,6 +151,10 @@ def test_bad_inputs_are_one_line_with_exit_code_2(tmp_path, pair, capsys):
         capsys, [*base, "--world", pair[0], "--reference", pair[1], "--trajectory", "spiral"]
     )
     assert "unknown trajectory 'spiral'" in line
+    line = cli_error(
+        capsys, [*base, "--world", pair[0], "--reference", pair[1], "--preset", "small"]
+    )
+    assert "--preset is for synthetic flights" in line
 
 
 def naip(data_dir: Path) -> tuple[Path, Path]:

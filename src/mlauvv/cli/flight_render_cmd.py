@@ -58,7 +58,7 @@ def render_command(
     ),
     frames: int | None = typer.Option(None, "--frames", "-n", help="Number of frames."),
     preset: str = typer.Option(
-        "default", "--preset", "-p", help="Synthetic preset: default, small, straight, lawnmower."
+        None, "--preset", "-p", help="Synthetic preset: default, small, straight, lawnmower."
     ),
     trajectory: str = typer.Option(
         None, "--trajectory", help="With --world: lawnmower (default), straight, loop, wander."
@@ -132,6 +132,8 @@ def render_command(
     if world is not None:
         from mlauvv.datasets.overmap import render_overmap
 
+        if preset is not None:
+            raise ConfigError("--preset is for synthetic flights; --world renders use --trajectory")
         flight = render_overmap(
             world, reference, seed=seed, n_frames=frames, trajectory=trajectory, gsd=gsd, **opts
         )
@@ -139,6 +141,7 @@ def render_command(
     else:
         from mlauvv.datasets.synthetic import render_flight
 
+        preset = preset or "default"
         if trajectory is not None:
             raise ConfigError("--trajectory is for --world renders; synthetic flights use --preset")
         if gsd is not None:
