@@ -149,6 +149,21 @@ def reference_op_ms(frame_px: tuple[int, int], window_px: int, repeats: int = 30
     return (time.perf_counter() - t0) / repeats * 1e3
 
 
+def fly_configs(window: float) -> list[tuple[str, FlyConfig]]:
+    """``mlauvv fly``'s defaults, and the same with the CV rows' window where the navigator
+    still takes a fixed window (a navigator that sizes its own drops that row)."""
+    out = [("fused (fly defaults)", FlyConfig())]
+    nav = FlyConfig().navigator
+    if "window_m" in {f.name for f in dataclasses.fields(nav)}:
+        out.append(
+            (
+                "fused (window = CV's)",
+                FlyConfig(navigator=dataclasses.replace(nav, window_m=window)),
+            )
+        )
+    return out
+
+
 def share_within(err: np.ndarray) -> float:
     err = np.asarray(err, float)
     return float(np.mean(np.where(np.isfinite(err), err, np.inf) <= WITHIN_M))
@@ -216,15 +231,7 @@ def run(args) -> None:
                     cv_hits[(p, col)].append(share_within(err))
                     if pair.startswith("naip"):
                         runtime[(p, alt)].append(float(np.nanmean(table["runtime_ms"][sel])))
-                for label, cfg in (
-                    ("fused (fly defaults)", FlyConfig()),
-                    (
-                        "fused (window = CV's)",
-                        FlyConfig(
-                            navigator=dataclasses.replace(FlyConfig().navigator, window_m=window)
-                        ),
-                    ),
-                ):
+                for label, cfg in fly_configs(window):
                     res = run_fly(flight, chooser, cfg)
                     est = np.asarray(res.log.estimate, float)
                     truth = np.asarray(res.log.truth, float)
@@ -235,7 +242,7 @@ def run(args) -> None:
                     flush=True,
                 )
     cols = list(dict.fromkeys(c for (_, c) in cv_hits))
-    rows = [*pipes, "fused (fly defaults)", "fused (window = CV's)"]
+    rows = [*pipes, *(label for label, _ in fly_configs(1.0))]
     print(
         f"\nshare of frames within {WITHIN_M:g} m (%), mean over seeds {args.seeds}, "
         f"{args.frames} frames each; CV rows: evaluate_flight; fused rows: run_fly with "
