@@ -8,8 +8,9 @@ Flights (each rendered by ``mlauvv flight render``'s renderers, seeds given by `
 
 * ``naip-2010-2020``: frames rendered over NAIP 2010, reference NAIP 2020 (``../shared/data/naip``
   or ``$MLAUVV_DATA/naip``; skipped with a note when absent); ``naip-2020-2010`` the other way;
-* ``synthetic``: the synthetic world's flight date against its own reference date (2 x 1.5 km
-  world; its own camera, fx = 500 px; reference GSD twice the frame GSD, as NAIP's is at 600 m).
+* ``synthetic``: the synthetic world's flight date against its own reference date (2.5 x 1.5 km
+  world; its own camera, fx = 500 px; reference GSD twice the frame GSD, as NAIP's is at 600 m;
+  the reference cropped to the corridor the search windows can reach).
 
 Both use the renderers' default camera effects (heading prior error 3 deg std, altitude prior
 bias 5 m + 2 m noise, pitch and roll wander 0.3 deg, motion blur up to 1.5 px, noise, blur,
@@ -45,7 +46,7 @@ import cv2
 import numpy as np
 
 from mlauvv.cli.fly_cmd import make_chooser
-from mlauvv.datasets.overmap import make_overmap_config, render_overmap
+from mlauvv.datasets.overmap import crop_reference, make_overmap_config, render_overmap
 from mlauvv.datasets.synthetic import render_flight
 from mlauvv.framework.core.registry import registries
 from mlauvv.framework.evaluation.evaluate import evaluate_flight
@@ -119,6 +120,17 @@ def synthetic_flight(altitude: float, seed: int, n: int):
         cross_track_m=om.cross_track_m,
         **SYNTHETIC_WORLD,
     )
+
+
+def corridor(flight, window: float) -> None:
+    """Crop the synthetic reference to what the flight's search windows can reach: its edge
+    maps are computed once per pipeline over the whole reference, which would dominate."""
+    p = flight.positions()
+    pad = window / 2 + 2 * flight.reference.gsd
+    box = (p[:, 0].min() - pad, p[:, 1].min() - pad, p[:, 0].max() + pad, p[:, 1].max() + pad)
+    e0, n0, e1, n1 = flight.reference.extent()
+    box = (max(box[0], e0), max(box[1], n0), min(box[2], e1), min(box[3], n1))
+    flight.reference = crop_reference(flight.reference, box)
 
 
 def footprint_window_m(flight) -> float:
@@ -217,6 +229,8 @@ def run(args) -> None:
                     _, a, b = pair.split("-")
                     flight = naip_flight(data, a, b, alt, seed, args.frames)
                 window = args.window_m or footprint_window_m(flight)
+                if pair == "synthetic":
+                    corridor(flight, window)
                 table = evaluate_flight(
                     flight,
                     pipes,
