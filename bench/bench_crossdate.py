@@ -1,7 +1,7 @@
 """Cross-date localisation: share of frames within 15 m, per pipeline and fused, per altitude.
 
     python bench/bench_crossdate.py                      # default: about 5 minutes on one core
-    python bench/bench_crossdate.py --long               # 3 seeds x 150 frames (about 8x longer)
+    python bench/bench_crossdate.py --long               # 3 seeds, CV on every frame (~7x longer)
     python bench/bench_crossdate.py -p gauss+canny+phase --pairs naip-2010-2020 --altitudes 600
 
 Flights (each rendered by ``mlauvv flight render``'s renderers, seeds given by ``--seeds``):
@@ -17,9 +17,11 @@ bias 5 m + 2 m noise, pitch and roll wander 0.3 deg, motion blur up to 1.5 px, n
 vignetting, exposure wander); the NAIP camera is 360x288 px with fx = 240 px (900 x 720 m at
 600 m).
 
-Per flight: ``evaluate_flight`` runs every pipeline on every frame from a prior 20 m off the
-truth (CV column: a frame counts when its fix is valid and within 15 m), and ``run_fly`` flies it
-with ``mlauvv fly``'s defaults (row "fused (fly defaults)"). The window of the CV rows is the
+Per flight (150 frames, 20 m/s, one a second): ``evaluate_flight`` runs every pipeline on every
+5th frame (``--cv-stride``) from a prior 20 m off the truth (CV rows: a frame counts when its fix
+is valid and within 15 m), and ``run_fly`` flies all frames with ``mlauvv fly``'s defaults (row
+"fused (fly defaults)", with its VO-alone track and the share of frames that got a valid fix
+beneath it: a fused figure with no fixes is dead reckoning from the true start). The window of the CV rows is the
 frame's footprint plus the prior offset (``--window-m`` to force one), because the pipelines'
 200 m default is smaller than the footprint from 300 m up; row "fused (window = CV's)" flies
 with that window too. Pipelines: the paper's nine, one pipeline for every other registered
@@ -99,12 +101,16 @@ def synthetic_flight(altitude: float, seed: int, n: int):
     om = make_overmap_config()  # the same default effects as the NAIP flights
     half = 0.5 * math.hypot(360, 288) * gsd * 1.1 + 25
     w, h = SYNTHETIC_WORLD["width_m"], SYNTHETIC_WORLD["height_m"]
-    y = h / 2 + (seed % 3 - 1) * max(0.0, h / 2 - half) * 0.5
+    # A U: east along one line, back along another as far apart as the world allows, so that
+    # 150 frames at 20 m/s fit even from 1000 m; the seed moves the lines.
+    room = max(0.0, h - 2 * half)
+    y0 = half + 0.25 * room * (seed % 2)
+    y1 = h - half - 0.25 * room * ((seed + 1) % 2)
     return render_flight(
         seed=seed,
         preset="straight",
         n_frames=n,
-        waypoints=[(half, y), (w - half, y)],
+        waypoints=[(half, y0), (w - half, y0), (w - half, y1), (half, y1)],
         altitude=altitude,
         focal_px=fx,
         speed=om.speed,
@@ -238,6 +244,7 @@ def run(args) -> None:
                     seed=seed,
                     window_m=window,
                     n_workers=1,
+                    frames=range(0, len(flight), args.cv_stride),
                 )
                 for p in pipes:
                     sel = table["pipeline"] == p
@@ -247,20 +254,27 @@ def run(args) -> None:
                         runtime[(p, alt)].append(float(np.nanmean(table["runtime_ms"][sel])))
                 for label, cfg in fly_configs(window):
                     res = run_fly(flight, chooser, cfg)
-                    est = np.asarray(res.log.estimate, float)
-                    truth = np.asarray(res.log.truth, float)
-                    cv_hits[(label, col)].append(share_within(np.hypot(*(est - truth).T)))
+                    a = res.log.arrays()
+                    cv_hits[(label, col)].append(
+                        share_within(np.hypot(*(a["estimate"] - a["truth"]).T))
+                    )
+                    if label == "fused (fly defaults)":
+                        vo = np.hypot(*(a["vo"] - a["truth"]).T)
+                        cv_hits[("  VO alone (fly)", col)].append(share_within(vo))
+                        valid = np.mean([m.valid for m in res.log.fixes])
+                        cv_hits[("  frames with a fix (fly)", col)].append(float(valid))
                 print(
                     f"  {col} seed {seed}: {time.perf_counter() - t0:.1f} s "
                     f"(window {window:.0f} m)",
                     flush=True,
                 )
     cols = list(dict.fromkeys(c for (_, c) in cv_hits))
-    rows = [*pipes, *(label for label, _ in fly_configs(1.0))]
+    flown = [label for label, _ in fly_configs(1.0)]
+    rows = [*pipes, flown[0], "  VO alone (fly)", "  frames with a fix (fly)", *flown[1:]]
     print(
         f"\nshare of frames within {WITHIN_M:g} m (%), mean over seeds {args.seeds}, "
-        f"{args.frames} frames each; CV rows: evaluate_flight; fused rows: run_fly with "
-        f"chooser {fly_default}"
+        f"{args.frames} frames each; CV rows: evaluate_flight on every {args.cv_stride}th "
+        f"frame; fused rows: run_fly over all frames, chooser {fly_default}"
     )
     w = max(len(r) for r in rows) + 1
     cw = max(9, *(len(c) + 1 for c in cols))
@@ -293,16 +307,17 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", default="1,2")
     ap.add_argument("--altitudes", default="300,600,1000")
-    ap.add_argument("--frames", type=int, default=30)
+    ap.add_argument("--frames", type=int, default=150)
+    ap.add_argument("--cv-stride", type=int, default=5, help="evaluate every k-th frame")
     ap.add_argument("--pairs", default=",".join(PAIRS))
     ap.add_argument("-p", "--pipelines", default="", help="more pipelines or presets")
     ap.add_argument("--only", action="store_true", help="only the -p pipelines")
     ap.add_argument("--window-m", type=float, default=None, help="CV search window (m)")
     ap.add_argument("--data", default=None, help="data folder holding naip/")
-    ap.add_argument("--long", action="store_true", help="seeds 1,2,3 and 150 frames")
+    ap.add_argument("--long", action="store_true", help="seeds 1,2,3 and CV on every frame")
     args = ap.parse_args()
     if args.long:
-        args.seeds, args.frames = "1,2,3", 150
+        args.seeds, args.cv_stride = "1,2,3", 1
     run(args)
 
 
