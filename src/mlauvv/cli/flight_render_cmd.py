@@ -97,7 +97,7 @@ def render_command(
     """
     from mlauvv.datasets.folder import IMAGE_FORMATS, write_flight_folder
     from mlauvv.datasets.manifest import MANIFEST_NAME
-    from mlauvv.datasets.overmap import write_truth_csv
+    from mlauvv.datasets.synthetic.flight import write_truth_csv
     from mlauvv.errors import ConfigError, DataError
 
     # Refuse bad options before the slow part rather than after it.

@@ -400,27 +400,3 @@ def render_overmap(
         config=cfg,
         seed=int(seed),
     )
-
-
-def write_truth_csv(truth: FlightTruth, path: str | Path) -> Path:
-    """The true state per frame beside poses.csv (loaders ignore it; for analysis)."""
-    p = Path(path)
-    n = len(truth.heading)
-    cols = {
-        "index": np.arange(n),
-        "easting": truth.positions[:, 0],
-        "northing": truth.positions[:, 1],
-        "altitude": truth.altitude,
-        "heading": truth.heading,
-        "course": truth.heading if truth.course is None else truth.course,
-        "pitch": np.zeros(n) if truth.pitch is None else truth.pitch,
-        "roll": np.zeros(n) if truth.roll is None else truth.roll,
-        "exposure": truth.exposure,
-    }
-    lines = [",".join(cols)]
-    for i in range(n):
-        lines.append(
-            ",".join(str(int(v[i])) if k == "index" else repr(float(v[i])) for k, v in cols.items())
-        )
-    p.write_text("\n".join(lines) + "\n", encoding="utf-8")
-    return p
