@@ -95,9 +95,8 @@ def render_command(
     poses.csv holds the true ground position below the camera and the altitude and heading
     PRIORS (with the errors asked for); truth.csv the true heading, altitude, pitch and roll.
     """
-    from mlauvv.datasets.folder import IMAGE_FORMATS, write_flight_folder
+    from mlauvv.datasets.folder import IMAGE_FORMATS
     from mlauvv.datasets.manifest import MANIFEST_NAME
-    from mlauvv.datasets.synthetic.flight import write_truth_csv
     from mlauvv.errors import ConfigError, DataError
 
     # Refuse bad options before the slow part rather than after it.
@@ -155,16 +154,7 @@ def render_command(
         what = f"preset {preset}, seed {seed}"
         with console.status("painting the world and the reference"):
             _ = flight.reference
-    with progress_bar() as bar:
-        task = bar.add_task("rendering frames", total=len(flight.records))
-        manifest = write_flight_folder(
-            flight,
-            out,
-            image_format=image_format,
-            overwrite=force,
-            progress=lambda i, n: bar.update(task, completed=i),
-        )
-    write_truth_csv(flight.truth, out / "truth.csv")
+    manifest = _write(flight, out, image_format)
     from mlauvv.framework.core.types import LAND_COVER_CLASSES
 
     labels = Counter(r.label for r in flight.records if r.label)
@@ -174,3 +164,46 @@ def render_command(
     console.print(
         f"[green]wrote[/] {manifest}: {len(flight.records)} frames, {what}{tail}", highlight=False
     )
+
+
+def _write(flight, out: Path, image_format: str) -> Path:
+    """The flight folder and its truth.csv, staged beside ``out`` and moved in when complete
+    (or after a whole frame when interrupted), as every command writes its outputs."""
+    import shutil
+
+    from mlauvv.datasets.folder import load_flight, write_flight_folder
+    from mlauvv.datasets.manifest import MANIFEST_NAME
+    from mlauvv.datasets.synthetic.flight import write_truth_csv
+    from mlauvv.framework.core import safeio
+
+    with safeio.claim_outputs([out / MANIFEST_NAME]), safeio.graceful_interrupts():
+        stage = safeio.staging_folder(out)
+        try:
+            with progress_bar() as bar:
+                task = bar.add_task("rendering frames", total=len(flight.records))
+                write_flight_folder(
+                    flight,
+                    stage,
+                    image_format=image_format,
+                    progress=lambda i, n: bar.update(task, completed=i),
+                )
+            written = len(load_flight(stage / MANIFEST_NAME).records)
+            write_truth_csv(flight.truth, stage / "truth.csv", n=written)
+        except BaseException:
+            shutil.rmtree(stage, ignore_errors=True)
+            raise
+        sig = safeio.interrupt_signal()
+        dest = out
+        if sig is not None and (out / MANIFEST_NAME).exists():
+            dest = out.with_name(out.name + ".interrupted")
+        safeio.move_into(
+            stage, dest, stale=["frames/[0-9][0-9][0-9][0-9][0-9][0-9].*"], last=MANIFEST_NAME
+        )
+        manifest = dest / MANIFEST_NAME
+        if sig is not None:
+            raise safeio.Interrupted(
+                sig,
+                f"stopped after {written} of {len(flight.records)} frames; kept flight "
+                f"{manifest} ({written} frames, readable)",
+            )
+    return manifest

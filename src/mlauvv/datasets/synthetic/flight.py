@@ -305,10 +305,11 @@ def render_flight(
     )
 
 
-def write_truth_csv(truth: FlightTruth, path: str | Path) -> Path:
-    """The true state per frame beside poses.csv (loaders ignore it; for analysis)."""
+def write_truth_csv(truth: FlightTruth, path: str | Path, *, n: int | None = None) -> Path:
+    """The true state of the first ``n`` frames (default all) beside poses.csv (loaders ignore
+    it; for analysis)."""
     p = Path(path)
-    n = len(truth.heading)
+    n = len(truth.heading) if n is None else int(n)
     cols = {
         "index": np.arange(n),
         "easting": truth.positions[:, 0],
