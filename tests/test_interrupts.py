@@ -166,13 +166,13 @@ def main_ok(args: list[str], tmp: Path) -> bool:
     ("args", "ready", "what"),
     [
         (
-            ["evaluate", "synthetic:1:small:60", "-p", "none+canny+ncc", "--workers", "1",
+            ["evaluate", "synthetic:1:small:170", "-p", "paper", "--workers", "1",
              "--batch-size", "4", "--out", "t.csv"],
             lambda d: (d / "t.csv.lock").exists(),
             "kept table t.csv",
         ),
         (
-            ["flight", "render", "--preset", "small", "--frames", "140", "--out", "f"],
+            ["flight", "render", "--frames", "1443", "--out", "f"],
             lambda d: len(list(d.glob(".f.*.part/frames/*.png"))) >= 3,
             "kept flight f/flight.toml",
         ),
@@ -185,6 +185,7 @@ def main_ok(args: list[str], tmp: Path) -> bool:
     ids=["evaluate", "flight-render", "land"],
 )  # fmt: skip
 def test_other_commands_stop_after_a_whole_frame_and_keep_it(tmp_path, args, ready, what):
+    # Each job runs for several seconds even on a fast machine, so the signal lands mid-run.
     proc = start(args, tmp_path)
     wait_for(proc, lambda: ready(tmp_path))
     time.sleep(0.5)
@@ -199,12 +200,12 @@ def test_other_commands_stop_after_a_whole_frame_and_keep_it(tmp_path, args, rea
         from mlauvv.framework.evaluation.performance import PerformanceTable
 
         t = PerformanceTable.load_csv(tmp_path / "t.csv")
-        assert len(t) >= 1 and len(t) < 60
+        assert len(t) >= 1 and len(t) < 170 * 9
     elif args[0] == "flight":
         from mlauvv.datasets import load_flight
 
         fl = load_flight(tmp_path / "f")
-        assert 3 <= len(fl.records) < 140
+        assert 3 <= len(fl.records) < 1443
         assert fl[len(fl.records) - 1].image is not None
     else:
         with warnings.catch_warnings():
