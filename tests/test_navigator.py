@@ -234,9 +234,14 @@ def test_the_innovation_gate_rejects_a_confident_fix_far_from_the_prediction_and
     far = Measurement(np.array([40.0, 0.0]), np.eye(2), confidence=9.0, source="p")
     assert innovation_gate(near, np.zeros(2), cov, 13.8) is near
     gated = innovation_gate(far, np.zeros(2), cov, 13.8)
-    assert not gated.valid and gated.reason.startswith("gated: innovation")
+    assert not gated.valid and gated.status == "gated"
+    assert gated.reason.startswith("gated: innovation")
     np.testing.assert_array_equal(gated.position, far.position)
-    assert ungate(gated).valid and ungate(gated).reason == ""
+    assert ungate(gated).valid and ungate(gated).status == "ok" and ungate(gated).reason == ""
+    # Control follows the status, not the text: an invalid fix whose reason merely reads
+    # like a gate is not restored.
+    lookalike = Measurement.invalid("gated: innovation (a plugin's own words)", source="p")
+    assert ungate(lookalike) is lookalike
     assert innovation_gate(far, np.zeros(2), cov, None) is far
     with pytest.raises(ConfigError, match="gate_chi2"):
         NavigatorConfig(gate_chi2=0.0)
@@ -257,7 +262,8 @@ def test_a_lost_filter_relocalises_by_a_whole_reference_search_and_replay_agrees
     )
     steps = list(nav.run(flight, start=start, rng=np.random.default_rng(3)))
     reloc = [s for s in steps if s.fusion_status == "relocalised"]
-    assert reloc and reloc[0].fix.reason.startswith("relocalisation")
+    assert reloc and reloc[0].fix.status == "relocalised"
+    assert reloc[0].fix.reason.startswith("relocalisation")
     assert np.linalg.norm(steps[-1].estimate - steps[-1].truth) < 3.0
     from mlauvv.framework.navigation.fly import refuse_measurements
 

@@ -97,3 +97,35 @@ def test_measurement_covariance_must_be_symmetric_psd():
         Measurement(position=[0.0, 0.0], covariance=[[1.0, 0.0], [0.0, -1.0]], source="x")
     m = Measurement(position=[1.0, 2.0], covariance=np.eye(2), source="x")
     assert m.position.dtype == float and m.covariance.shape == (2, 2)
+
+
+def test_measurement_status_follows_valid_and_must_agree_with_it():
+    from mlauvv.framework.core.types import Measurement
+
+    ok = Measurement(np.array([1.0, 2.0]), source="p")
+    assert ok.status == "ok"
+    assert Measurement.invalid("no peak", source="p").status == "invalid"
+    assert ok.with_(valid=False, reason="refused").status == "invalid"
+    assert ok.with_(status="relocalised").status == "relocalised"
+    with pytest.raises(InputError, match="status 'gated' does not fit valid=True"):
+        Measurement(np.array([1.0, 2.0]), source="p", status="gated")
+    with pytest.raises(InputError, match="status 'bogus'"):
+        Measurement(np.array([1.0, 2.0]), source="p", status="bogus")
+
+
+def test_a_logged_measurement_keeps_its_status_and_an_old_log_derives_it_from_the_reason():
+    from mlauvv.framework.core.types import Measurement
+    from mlauvv.framework.runlog.codec import decode_measurement, encode_measurement
+
+    gated = Measurement(
+        np.array([1.0, 2.0]), np.eye(2), valid=False, reason="far off", status="gated"
+    )
+    assert decode_measurement(encode_measurement(gated, 0, 0)).status == "gated"
+    old = encode_measurement(gated, 0, 0)
+    del old["status"]
+    assert decode_measurement(old).status == "invalid"  # "far off" says nothing of a gate
+    old["reason"] = "gated: innovation d2 20.1 > 13.8"
+    assert decode_measurement(old).status == "gated"
+    reloc = encode_measurement(Measurement(np.array([1.0, 2.0]), reason="relocalisation: x"), 0, 0)
+    del reloc["status"]
+    assert decode_measurement(reloc).status == "relocalised"

@@ -258,6 +258,13 @@ class Flight(Sequence[Frame]):
 
 
 MeasurementKind = Literal["absolute", "displacement"]
+MeasurementStatus = Literal["ok", "invalid", "gated", "relocalised"]
+MEASUREMENT_STATUSES: tuple[str, ...] = ("ok", "invalid", "gated", "relocalised")
+"""What the navigator did with a measurement (control state; ``reason`` is the human text):
+``ok`` valid and used as is; ``invalid`` no usable value (the algorithm failed, or a confidence
+gate refused it); ``gated`` refused by the navigator's innovation gate, position kept so that a
+replay can re-gate it; ``relocalised`` a confirmed whole-reference fix that re-seeds the filter."""
+_VALID_STATUSES = {"ok": True, "relocalised": True, "invalid": False, "gated": False}
 
 
 @dataclass(frozen=True)
@@ -267,7 +274,9 @@ class Measurement:
     ``kind == "absolute"``: ``position`` is ``(easting, northing)`` in map metres.
     ``kind == "displacement"``: ``position`` is ``(d_easting, d_northing)`` since the previous
     frame. ``covariance`` is 2x2 in m^2. An invalid measurement carries a ``reason`` and may
-    hold NaN; a valid one never does (construction refuses it).
+    hold NaN; a valid one never does (construction refuses it). ``status`` (see
+    :data:`MEASUREMENT_STATUSES`) defaults to ``ok`` or ``invalid`` from ``valid``, and must
+    agree with it; :meth:`with_` re-derives it when ``valid`` changes and no status is given.
     """
 
     position: np.ndarray
@@ -279,8 +288,16 @@ class Measurement:
     runtime_ms: float = float("nan")
     kind: MeasurementKind = "absolute"
     extras: dict[str, Any] = field(default_factory=dict)
+    status: MeasurementStatus | Literal[""] = ""
 
     def __post_init__(self) -> None:
+        if not self.status:
+            object.__setattr__(self, "status", "ok" if self.valid else "invalid")
+        elif _VALID_STATUSES.get(self.status) is not bool(self.valid):
+            raise InputError(
+                f"measurement from {self.source!r}: status {self.status!r} does not fit "
+                f"valid={bool(self.valid)} (one of {', '.join(MEASUREMENT_STATUSES)})"
+            )
         pos = np.asarray(self.position, dtype=float).reshape(-1)
         if pos.shape != (2,):
             raise InputError(f"measurement from {self.source!r}: position must have 2 values")
@@ -335,4 +352,6 @@ class Measurement:
         )
 
     def with_(self, **changes: Any) -> Measurement:
+        if "valid" in changes and "status" not in changes:
+            changes["status"] = ""  # re-derived from the new ``valid``
         return replace(self, **changes)

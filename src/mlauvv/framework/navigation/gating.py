@@ -13,6 +13,7 @@ import numpy as np
 from mlauvv.framework.core.types import Measurement
 
 GATE_PREFIX = "gated: innovation"
+"""Start of the human-readable reason of an innovation-gated fix (control uses ``status``)."""
 RELOCALIZE_PREFIX = "relocalisation"
 CHI2_2DOF_999 = 13.8155
 """The 99.9 % point of the chi-square distribution with 2 degrees of freedom."""
@@ -31,7 +32,7 @@ def innovation_gate(
     """
     if chi2 is None or not fix.valid or fix.covariance is None:
         return fix
-    if fix.reason.startswith(RELOCALIZE_PREFIX):
+    if fix.status == "relocalised":
         return fix
     r = fix.position - np.asarray(mean, float)
     try:
@@ -42,6 +43,7 @@ def innovation_gate(
         return fix
     return fix.with_(
         valid=False,
+        status="gated",
         reason=f"{GATE_PREFIX} d2 {d2:.1f} > {chi2:g}",
         extras={**fix.extras, "gate_d2": d2},
     )
@@ -50,7 +52,7 @@ def innovation_gate(
 def fuse_fix(fuser: Any, fix: Measurement, rng: np.random.Generator, init_sigma_m: float) -> str:
     """``fuser.update(fix)``, except that a relocalisation fix re-seeds the fuser around itself
     (the filter was lost; its belief is worth nothing). Replay calls this too."""
-    if fix.valid and fix.reason.startswith(RELOCALIZE_PREFIX):
+    if fix.status == "relocalised":
         cov = np.eye(2) * init_sigma_m**2
         if fix.covariance is not None:
             cov = cov + fix.covariance
@@ -61,6 +63,6 @@ def fuse_fix(fuser: Any, fix: Measurement, rng: np.random.Generator, init_sigma_
 
 def ungate(fix: Measurement) -> Measurement:
     """The fix as it was before :func:`innovation_gate` rejected it (others unchanged)."""
-    if fix.valid or not fix.reason.startswith(GATE_PREFIX):
+    if fix.status != "gated":
         return fix
-    return fix.with_(valid=True, reason="")
+    return fix.with_(valid=True, status="ok", reason="")

@@ -298,7 +298,7 @@ class Navigator:
     ) -> tuple[Measurement, np.ndarray | None]:
         """A whole-reference fix re-seeds the filter only when the previous frame's one, moved
         by this frame's VO displacement, agrees with it: a lone false match must not win."""
-        if not (fix.valid and fix.reason.startswith(RELOCALIZE_PREFIX)):
+        if fix.status != "relocalised":
             return fix, candidate
         if candidate is not None:
             moved = vo.position if vo is not None and vo.valid else np.zeros(2)
@@ -344,6 +344,7 @@ class Navigator:
             )
         if lost and fix.valid:
             return fix.with_(
+                status="relocalised",
                 reason=f"{RELOCALIZE_PREFIX}: whole-reference search after {misses} frames "
                 "without an accepted fix"
             )

@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from mlauvv.framework.core.types import Measurement
+from mlauvv.framework.core.types import MEASUREMENT_STATUSES, Measurement
 
 
 def _num(x: Any) -> float | str | None:
@@ -79,6 +79,7 @@ def encode_measurement(m: Measurement, frame: int, seq: int) -> dict[str, Any]:
         "source": m.source,
         "valid": bool(m.valid),
         "reason": m.reason,
+        "status": m.status,
         "position": _vec(m.position),
         "covariance": _mat(m.covariance),
         "confidence": _num(m.confidence),
@@ -86,6 +87,22 @@ def encode_measurement(m: Measurement, frame: int, seq: int) -> dict[str, Any]:
         "fused": True,  # the navigator hands this very measurement (gated ones invalid) to the fuser
         "extras": jsonable(m.extras),
     }
+
+
+# Logs written before ``status`` existed said it in the reason's first words.
+_LEGACY_PREFIXES = {True: ("relocalisation", "relocalised"), False: ("gated: innovation", "gated")}
+
+
+def _status(d: dict[str, Any]) -> str:
+    """The logged status, or for an old log the one its reason implies."""
+    status = d.get("status")
+    if status in MEASUREMENT_STATUSES:
+        return status
+    valid = bool(d["valid"])
+    prefix, derived = _LEGACY_PREFIXES[valid]
+    if str(d.get("reason", "")).startswith(prefix):
+        return derived
+    return "ok" if valid else "invalid"
 
 
 def decode_measurement(d: dict[str, Any]) -> Measurement:
@@ -99,4 +116,5 @@ def decode_measurement(d: dict[str, Any]) -> Measurement:
         runtime_ms=_unnum(d.get("runtime_ms")),
         kind=d.get("kind", "absolute"),
         extras=dict(d.get("extras") or {}),
+        status=_status(d),
     )

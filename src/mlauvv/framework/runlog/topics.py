@@ -45,6 +45,10 @@ _MEASUREMENT = {
         "source": {"type": "string"},
         "valid": {"type": "boolean"},
         "reason": {"type": "string"},
+        "status": {
+            "enum": ["ok", "invalid", "gated", "relocalised"],
+            "description": "what the navigator did with it (older logs: derived from reason)",
+        },
         "position": _VEC2_OR_NULL,
         "covariance": _COV,
         "confidence": _NUM,
