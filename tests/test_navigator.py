@@ -129,7 +129,9 @@ def test_vo_failure_coasts_on_the_last_displacement_for_a_bounded_number_of_fram
     assert [s.frame for s in coasted] == [4, 5]
     for k, s in enumerate(coasted, start=1):
         assert s.vo.valid and s.vo.source.endswith(":coast")
-        np.testing.assert_allclose(s.vo.position, steps[3].vo.position)
+        # Turned by the heading state's change since frame 3, which the constant priors and
+        # VO keep within a fraction of a degree.
+        np.testing.assert_allclose(s.vo.position, steps[3].vo.position, atol=0.02)
         assert s.vo.covariance[0, 0] > steps[3].vo.covariance[0, 0] * k
         assert s.vo_raw.reason == "blank frame"
     assert not steps[6].vo.valid and steps[6].vo_raw is None

@@ -54,3 +54,9 @@ class Step:
     image: np.ndarray | None = None
     vo_raw: Measurement | None = None
     """The VO plugin's own output when ``vo`` is a coasting substitute for it (else None)."""
+    heading_deg: float = float("nan")
+    """The navigator's heading estimate after the frame (deg clockwise from north)."""
+    heading_sigma_deg: float = float("nan")
+    """Its 1-sigma (180: unknown)."""
+    window_m: float = float("nan")
+    """Side of the search window the fix was asked for (NaN: the whole reference)."""

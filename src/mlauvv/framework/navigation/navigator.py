@@ -1,8 +1,9 @@
 """The per-frame adaptive navigation loop.
 
-For every frame: visual odometry from the previous frame -> filter prediction -> features ->
-selector picks a pipeline -> absolute fix in a window around the prediction -> gate by
-confidence -> filter update -> estimate. A plugin that raises, or returns an invalid
+For every frame: visual odometry from the previous frame (with the heading the navigator
+believes) -> position and heading prediction -> features -> selector picks a pipeline ->
+absolute fix in a window from the state (or over the whole reference when lost) -> gates ->
+filter update, heading update from the fix -> estimate. A plugin that raises, or returns an invalid
 measurement, is contained: the frame goes on with what is valid and the fault is recorded.
 Frames stream through: the loop holds the previous frame only, so memory stays flat.
 """
@@ -11,7 +12,6 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Iterable, Iterator
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -22,6 +22,8 @@ from mlauvv.framework.core.steps import Choice, Fault, Step
 from mlauvv.framework.core.types import Flight, Frame, Measurement, ReferenceMap
 from mlauvv.framework.evaluation.pipeline import Pipeline
 from mlauvv.framework.navigation.choosers import FixedChooser, PipelineChooser, SelectorChooser
+from mlauvv.framework.navigation.config import NavigatorConfig
+from mlauvv.framework.navigation.fixes import confirm, request_fix, with_heading
 from mlauvv.framework.navigation.gating import (
     CHI2_2DOF_999,
     GATE_PREFIX,
@@ -29,6 +31,14 @@ from mlauvv.framework.navigation.gating import (
     fuse_fix,
     innovation_gate,
     ungate,
+)
+from mlauvv.framework.navigation.heading import HeadingState, TrackHeading, wrap180
+from mlauvv.framework.navigation.windows import (
+    footprint_m,
+    footprint_side_m,
+    lost_reason,
+    position_sigma_m,
+    window_side_m,
 )
 
 __all__ = [
@@ -49,53 +59,6 @@ __all__ = [
 ]
 
 
-@dataclass
-class NavigatorConfig:
-    """Parameters of the loop itself (the plugins carry their own)."""
-
-    window_m: float | None = None
-    """Side of the square search window around the prediction (m); None: the pipeline default."""
-    min_confidence: float = 0.0
-    """Fixes whose confidence is below this are gated out (logged, not fused)."""
-    init_sigma_m: float = 5.0
-    """Standard deviation of the initial position prior around the last known fix (paper: N(0, 5))."""
-    keep_images: bool = False
-    coast_frames: int = 60
-    """When VO fails, predict for at most this many frames with the last valid displacement,
-    turned with the heading prior and scaled by the frame interval (constant velocity in the
-    body frame); its covariance grows with every coasted frame."""
-    coast_sigma_mps: float = 0.5
-    """Velocity uncertainty (m/s per axis) while coasting: the k-th coasted frame adds
-    ``k (coast_sigma_mps dt)^2`` to the displacement's variance, so that the summed variance
-    grows like a velocity error, linearly in the time since VO was last valid."""
-    gate_chi2: float | None = CHI2_2DOF_999
-    """Innovation gate on the fixes (see :func:`innovation_gate`); None turns it off."""
-    relocalize_after: int | None = 10
-    """The filter is taken as lost after this many frames in a row without an accepted fix
-    *and* once its 3-sigma radius exceeds half the search window (the window can no longer be
-    trusted to hold the drone): the frame is then matched over the whole reference and a valid
-    fix re-seeds the filter (None: never). A lone false match of a whole-reference search is
-    far likelier than one in a window, hence both conditions."""
-
-    def __post_init__(self) -> None:
-        if self.window_m is not None and not (np.isfinite(self.window_m) and self.window_m > 0):
-            raise ConfigError(f"navigator: window_m must be positive, got {self.window_m}")
-        if not np.isfinite(self.init_sigma_m) or self.init_sigma_m <= 0:
-            raise ConfigError("navigator: init_sigma_m must be positive")
-        if int(self.coast_frames) != self.coast_frames or self.coast_frames < 0:
-            raise ConfigError("navigator: coast_frames must be an integer >= 0")
-        if not np.isfinite(self.coast_sigma_mps) or self.coast_sigma_mps < 0:
-            raise ConfigError("navigator: coast_sigma_mps must be >= 0")
-        if not np.isfinite(self.min_confidence):
-            raise ConfigError(
-                f"navigator: min_confidence must be finite, got {self.min_confidence}"
-            )
-        if self.gate_chi2 is not None and not (np.isfinite(self.gate_chi2) and self.gate_chi2 > 0):
-            raise ConfigError(
-                f"navigator: gate_chi2 must be positive or None, got {self.gate_chi2}"
-            )
-
-
 class Navigator:
     """Runs the adaptive loop over a flight.
 
@@ -103,7 +66,9 @@ class Navigator:
     ``update(fix) -> status``, ``estimate() -> FusionEstimate``); ``vo`` a vo-space estimator.
     The fuser sees exactly ``predict(vo)``, ``update(fix)`` per frame (``update`` only at the
     first), with gated fixes passed as invalid, so that replaying the logged measurements through
-    ``fuser.step`` reproduces the estimates.
+    ``fuser.step`` reproduces the estimates. The heading is a separate filter
+    (:class:`~mlauvv.framework.navigation.heading.HeadingState`): VO and the fixes are given
+    frames whose heading is the navigator's estimate, not the raw prior.
     """
 
     def __init__(
@@ -145,6 +110,7 @@ class Navigator:
         ``start`` (the last known position when GNSS was lost) defaults to the first frame's
         truth; ``rng`` drives the fuser (default: seed 0, so runs are reproducible).
         """
+        cfg = self.config
         rng = rng if rng is not None else np.random.default_rng(0)
         ref = reference if reference is not None else getattr(flight, "reference", None)
         if ref is None:
@@ -154,40 +120,40 @@ class Navigator:
                 f"navigator: {which} has no reference map to match frames against "
                 "(give its manifest a [reference] image with a world file, or a GeoTIFF)"
             )
+        _check_reference_texture(ref)
         prev: Frame | None = None
-        last_vo: tuple[Measurement, float | None, float] | None = None
-        coasted = 0
-        misses = 0
+        heading = HeadingState()
+        track = TrackHeading(0.0)
+        last_vo: tuple[Measurement, float, float] | None = None
+        coasted = misses = n = 0
         candidate: np.ndarray | None = None
-        n = 0
         for frame in flight:
             faults: list[Fault] = []
             stage: dict[str, float] = {}
             vo_meas: Measurement | None = None
             vo_raw: Measurement | None = None
             if prev is None:
+                _check_footprint(frame, ref)
                 mean0 = self._start(frame, start)
                 self.start_ = mean0
-                self.fuser.initialize(mean0, np.eye(2) * self.config.init_sigma_m**2, rng=rng)
+                self.fuser.initialize(mean0, np.eye(2) * cfg.init_sigma_m**2, rng=rng)
+                heading = HeadingState.start(frame.heading, cfg.heading_prior_sigma_deg)
+                w, h = footprint_m(frame.camera, frame.altitude)
+                track = TrackHeading(cfg.track_baseline * min(w, h))
             else:
-                vo_meas = self._contain(
-                    faults, frame, "vo", self._vo_name, stage, self.vo.estimate, prev, frame
-                )
-                if vo_meas is None:
-                    vo_meas = Measurement.invalid(
-                        f"vo plugin raised: {faults[-1].error}",
-                        source=self._vo_name,
-                        kind="displacement",
-                    )
+                dt = frame.timestamp - prev.timestamp
+                vo_meas = self._vo(prev, frame, heading, faults, stage)
                 if vo_meas.valid:
-                    last_vo, coasted = (vo_meas, frame.heading, frame.timestamp - prev.timestamp), 0
-                elif last_vo is not None and coasted < self.config.coast_frames:
+                    last_vo, coasted = (vo_meas, heading.mean, dt), 0
+                    track.add_vo(vo_meas.position, _var(vo_meas))
+                elif last_vo is not None and coasted < cfg.coast_frames:
                     coasted += 1
                     vo_raw = vo_meas
-                    vo_meas = self._coast(
-                        last_vo, frame, frame.timestamp - prev.timestamp, coasted, vo_raw.reason
-                    )
+                    vo_meas = self._coast(last_vo, heading.mean, dt, coasted, vo_raw.reason)
+                if vo_raw is not None or not vo_meas.valid:
+                    track.restart()  # the chain of VO between fixes is broken
                 self._timed(stage, "predict", self.fuser.predict, vo_meas)
+                heading.update_prior(frame.heading)
             predicted = self.fuser.estimate()
             prediction = np.asarray(predicted.mean, dtype=float)
             choice = self._contain(
@@ -201,17 +167,40 @@ class Navigator:
                     "selector",
                     faults[-1].error + f"; fell back to {choice.pipeline}",
                 )
-            lost = self._lost(misses, predicted.covariance)
-            fix = self._fix(frame, ref, prediction, choice.pipeline, faults, stage, lost, misses)
-            if lost:
-                fix, candidate = self._confirm(fix, candidate, vo_meas)
+            sigma = position_sigma_m(predicted.covariance)
+            k = cfg.window_k_sigma
+            fp = footprint_side_m(
+                frame.camera,
+                frame.altitude,
+                heading.mean,
+                heading.sigma,
+                k=k,
+                scale_sigma=cfg.scale_sigma,
+            )
+            if cfg.window_m is not None:
+                window = float(cfg.window_m)
+            else:
+                window = window_side_m(fp, sigma, ref, k=k, margin=cfg.window_margin)[0]
+            lost = lost_reason(
+                prediction,
+                sigma,
+                ref,
+                misses=misses,
+                relocalize_after=cfg.relocalize_after,
+                window_m=window,
+                k=k,
+            )
+            fix = self._fix(
+                frame, ref, prediction, choice.pipeline, faults, stage, lost, window, heading
+            )
+            if lost is not None:
+                fix, candidate = confirm(fix, candidate, vo_meas)
             else:
                 candidate = None
-            fix = innovation_gate(fix, prediction, predicted.covariance, self.config.gate_chi2)
+            fix = innovation_gate(fix, prediction, predicted.covariance, cfg.gate_chi2)
             misses = 0 if fix.valid else misses + 1
-            status = self._timed(
-                stage, "update", fuse_fix, self.fuser, fix, rng, self.config.init_sigma_m
-            )
+            status = self._timed(stage, "update", fuse_fix, self.fuser, fix, rng, cfg.init_sigma_m)
+            _correct_heading(heading, track, fix)
             est = self.fuser.estimate()
             step = Step(
                 frame=frame.index,
@@ -228,8 +217,11 @@ class Navigator:
                 fusion_status=str(status),
                 stage_ms=stage,
                 faults=faults,
-                image=frame.image if self.config.keep_images else None,
+                image=frame.image if cfg.keep_images else None,
                 vo_raw=vo_raw,
+                heading_deg=heading.mean,
+                heading_sigma_deg=heading.sigma,
+                window_m=float("nan") if lost is not None else window,
             )
             if on_step is not None:
                 on_step(step)
@@ -239,25 +231,49 @@ class Navigator:
         if n == 0:
             raise DataError("navigator: the flight has no frames")
 
+    def _vo(self, prev: Frame, frame: Frame, heading: HeadingState, faults, stage) -> Measurement:
+        """VO between the frames as the navigator believes them; turns the heading state by the
+        rotation it measured (or, when it fails, by the priors' change, with growing variance)."""
+        cfg = self.config
+        turn_prior = 0.0
+        if _finite(prev.heading) and _finite(frame.heading):
+            turn_prior = wrap180(frame.heading - prev.heading)
+        pair = (with_heading(prev, heading.mean), with_heading(frame, heading.mean + turn_prior))
+        meas = self._contain(faults, frame, "vo", self._vo_name, stage, self.vo.estimate, *pair)
+        if meas is None:
+            meas = Measurement.invalid(
+                f"vo plugin raised: {faults[-1].error}", source=self._vo_name, kind="displacement"
+            )
+        if meas.valid:
+            w, h = footprint_m(prev.camera, prev.altitude)
+            dist = float(np.hypot(*meas.position))
+            if dist > min(w, h):  # the frames cannot share any ground: a false match
+                meas = meas.with_(
+                    valid=False,
+                    reason=f"no overlap: a {dist:.0f} m displacement exceeds the "
+                    f"{min(w, h):.0f} m footprint",
+                )
+        dt = frame.timestamp - prev.timestamp
+        if meas.valid:
+            turn = meas.extras.get("dheading_deg", turn_prior)
+            heading.predict(turn if _finite(turn) else turn_prior, cfg.vo_heading_sigma_deg**2)
+            return _widen_by_heading(meas, heading.sigma)
+        step = dt if np.isfinite(dt) and dt > 0 else 1.0
+        heading.predict(turn_prior, (cfg.coast_heading_sigma_dps * step) ** 2)
+        return meas
+
     def _coast(
-        self,
-        last: tuple[Measurement, float | None, float],
-        frame: Frame,
-        dt: float,
-        k: int,
-        why: str,
+        self, last: tuple[Measurement, float, float], heading: float, dt: float, k: int, why: str
     ) -> Measurement:
-        """The last valid displacement, turned by the heading change since it and scaled by
-        the frame interval, less certain with every coasted frame ``k`` (see
+        """The last valid displacement, turned by the heading state's change since it and scaled
+        by the frame interval, less certain with every coasted frame ``k`` (see
         :attr:`NavigatorConfig.coast_sigma_mps`)."""
-        meas, heading, last_dt = last
+        meas, last_heading, last_dt = last
         d = meas.position.copy()
-        turn = 0.0
-        if heading is not None and frame.heading is not None:
-            turn = float(np.deg2rad(frame.heading - heading))
-            # Headings turn clockwise from north: rotate (east, north) by -turn in math sense.
-            c, s = np.cos(turn), np.sin(turn)
-            d = np.array([c * d[0] + s * d[1], -s * d[0] + c * d[1]])
+        turn = float(np.deg2rad(wrap180(heading - last_heading)))
+        # Headings turn clockwise from north: rotate (east, north) by -turn in math sense.
+        c, s = np.cos(turn), np.sin(turn)
+        d = np.array([c * d[0] + s * d[1], -s * d[0] + c * d[1]])
         if np.isfinite(dt) and np.isfinite(last_dt) and dt > 0 and last_dt > 0:
             d = d * (dt / last_dt)
         base = meas.covariance if meas.covariance is not None else np.zeros((2, 2))
@@ -292,61 +308,33 @@ class Navigator:
             raise DataError(f"navigator: start position {s.tolist()} is not finite")
         return s
 
-    @staticmethod
-    def _confirm(
-        fix: Measurement, candidate: np.ndarray | None, vo: Measurement | None
-    ) -> tuple[Measurement, np.ndarray | None]:
-        """A whole-reference fix re-seeds the filter only when the previous frame's one, moved
-        by this frame's VO displacement, agrees with it: a lone false match must not win."""
-        if fix.status != "relocalised":
-            return fix, candidate
-        if candidate is not None:
-            moved = vo.position if vo is not None and vo.valid else np.zeros(2)
-            spread = 0.0
-            if vo is not None and vo.valid and vo.covariance is not None:
-                spread = float(np.sqrt(max(np.trace(vo.covariance), 0.0)))
-            if np.linalg.norm(fix.position - (candidate + moved)) <= max(10.0, 3 * spread):
-                return fix, None
-        unconfirmed = fix.with_(
-            valid=False,
-            reason="unconfirmed whole-reference fix: waiting for the next frame to agree",
-        )
-        return unconfirmed, fix.position.copy()
+    def _fix(self, frame, ref, prediction, name, faults, stage, lost, window, heading):
+        cfg = self.config
 
-    def _lost(self, misses: int, covariance: np.ndarray) -> bool:
-        if self.config.relocalize_after is None or misses < self.config.relocalize_after:
-            return False
-        from mlauvv.framework.evaluation.localize import DEFAULT_WINDOW_M
-
-        window = self.config.window_m or DEFAULT_WINDOW_M
-        sigma = float(np.sqrt(max(np.linalg.eigvalsh(covariance).max(), 0.0)))
-        return 3.0 * sigma > window / 2
-
-    def _fix(self, frame, ref, prediction, name, faults, stage, lost, misses) -> Measurement:
         def locate():
-            if lost:  # the filter is lost: search the whole reference
-                return self.pipeline(name).locate(frame, ref, prior=None)
-            return self.pipeline(name).locate(
-                frame, ref, prior=prediction, window_m=self.config.window_m
+            return request_fix(
+                self.pipeline(name),
+                frame,
+                ref,
+                None if lost is not None else prediction,  # lost: search the whole reference
+                window_m=window,
+                heading_deg=heading.mean,
+                heading_sigma_deg=heading.sigma,
+                scale_sigma=cfg.scale_sigma,
             )
 
         fix = self._contain(faults, frame, "fix", name, stage, locate)
         if fix is None:
             return Measurement.invalid(f"pipeline {name} raised: {faults[-1].error}", source=name)
-        if (
-            fix.valid
-            and np.isfinite(fix.confidence)
-            and fix.confidence < self.config.min_confidence
-        ):
+        if fix.valid and np.isfinite(fix.confidence) and fix.confidence < cfg.min_confidence:
             return fix.with_(
                 valid=False,
-                reason=f"gated: confidence {fix.confidence:.3g} < {self.config.min_confidence:.3g}",
+                reason=f"gated: confidence {fix.confidence:.3g} < {cfg.min_confidence:.3g}",
             )
-        if lost and fix.valid:
+        if lost is not None and fix.valid:
             return fix.with_(
                 status="relocalised",
-                reason=f"{RELOCALIZE_PREFIX}: whole-reference search after {misses} frames "
-                "without an accepted fix"
+                reason=f"{RELOCALIZE_PREFIX}: whole-reference search ({lost})",
             )
         return fix
 
@@ -367,3 +355,64 @@ class Navigator:
         except Exception as exc:  # a faulty plugin must not end the flight; it is logged instead
             faults.append(Fault(frame.index, key, str(plugin), f"{type(exc).__name__}: {exc}"))
             return None
+
+
+def _finite(x: Any) -> bool:
+    return x is not None and bool(np.isfinite(x))
+
+
+def _widen_by_heading(meas: Measurement, sigma_deg: float) -> Measurement:
+    """A displacement turned into map axes with an uncertain heading is uncertain across
+    its direction by ``sigma * |d|`` (small-angle)."""
+    if meas.covariance is None or not np.isfinite(sigma_deg):
+        return meas
+    d = meas.position
+    across = np.array([-d[1], d[0]])
+    s = np.deg2rad(min(sigma_deg, 90.0))
+    return meas.with_(covariance=meas.covariance + s * s * np.outer(across, across))
+
+
+def _var(m: Measurement) -> float:
+    """Mean per-axis variance of a measurement (0 without covariance)."""
+    return 0.0 if m.covariance is None else float(np.trace(m.covariance)) / 2
+
+
+def _correct_heading(heading: HeadingState, track: TrackHeading, fix: Measurement) -> None:
+    """Take the heading a fix found (contract: ``extras["heading_deg"]``/``["heading_sigma_deg"]``)
+    and the one the track between accepted fixes shows."""
+    if not fix.valid:
+        return
+    h = fix.extras.get("heading_deg")
+    hs = fix.extras.get("heading_sigma_deg")
+    if fix.status == "relocalised":
+        track.restart(fix.position, _var(fix))
+        if _finite(h) and _finite(hs):
+            heading.reset(float(h), max(float(hs), 1e-3))
+        return
+    if _finite(h) and _finite(hs):
+        heading.update(float(h), max(float(hs), 1e-3))
+    seen = track.add_fix(fix.position, _var(fix))
+    if seen is not None:
+        heading.update(heading.mean + seen[0], seen[1])
+
+
+def _check_reference_texture(ref: ReferenceMap) -> None:
+    gray = ref.gray if ref.valid is None else ref.gray[ref.valid]
+    std = float(gray.std()) if gray.size else 0.0
+    if std < 1.0:
+        raise DataError(
+            f"navigator: reference {ref.source or ''} has no texture (gray std {std:.2f}): "
+            "there is nothing to match frames against".replace("reference  ", "reference ")
+        )
+
+
+def _check_footprint(frame: Frame, ref: ReferenceMap) -> None:
+    w, h = footprint_m(frame.camera, frame.altitude)
+    e0, n0, e1, n1 = ref.extent()
+    rw, rh = e1 - e0, n1 - n0
+    if not ((w <= rw and h <= rh) or (h <= rw and w <= rh)):
+        raise DataError(
+            f"navigator: frame {frame.index} ({frame.name}) covers {w:.0f} x {h:.0f} m from "
+            f"{frame.altitude:g} m, more than the whole {rw:.0f} x {rh:.0f} m reference "
+            f"{ref.source or ''}: nothing to match it in (a larger reference, or lower frames)"
+        )

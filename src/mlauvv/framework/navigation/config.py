@@ -1,0 +1,100 @@
+"""Parameters of the navigation loop itself (the plugins carry their own)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from mlauvv.errors import ConfigError
+from mlauvv.framework.navigation.gating import CHI2_2DOF_999
+
+
+@dataclass
+class NavigatorConfig:
+    """Parameters of the loop itself (the plugins carry their own)."""
+
+    window_m: float | None = None
+    """Side of the square search window (m), overriding the window from the state (None: the
+    frame's footprint at the reference GSD, over the headings its uncertainty allows, plus
+    ``window_k_sigma`` sigma of the predicted position each side; see ``windows``)."""
+    window_k_sigma: float = 3.0
+    """Sigmas of the predicted position (and heading) the search window allows each side."""
+    window_margin: float = 1.0
+    """Margin each side of the footprint, in footprints, added to the k sigma: a window that
+    hugs the prediction makes every peak in it, true or false, pass the innovation gate
+    (measured on the synthetic world: mean error 33 m with a 10 m margin, 300 frames of seed
+    0), while a false peak in a wider window mostly lands outside the gate. One footprint each
+    side is 130 m at 60 m altitude and 1,300 m at 600 m, where a 1,300 m window was found to
+    work."""
+    min_confidence: float = 0.0
+    """Fixes whose confidence is below this are refused (logged invalid, not fused)."""
+    init_sigma_m: float = 5.0
+    """Standard deviation of the initial position prior around the last known fix (paper: N(0, 5))."""
+    heading_prior_sigma_deg: float = 30.0
+    """1-sigma error of the frames' heading priors (compass, GPS track): the heading state
+    starts from the first prior with it and takes every later prior as a measurement, with a
+    noise adapted to how far the priors turn out to be from the state (at most this sigma).
+    Generous by default: priors from a GPS track are off by 11 deg (median) on Seneca."""
+    vo_heading_sigma_deg: float = 0.2
+    """1-sigma error of VO's rotation between two frames (heading state's process noise;
+    ORB on the synthetic world measures 0.07 deg)."""
+    track_baseline: float = 1.0
+    """Least distance between two accepted fixes, in footprints (the smaller side), for the
+    heading the track shows between them (see ``heading.TrackHeading``)."""
+    scale_sigma: float = 0.0
+    """Relative uncertainty of the altitude prior (0.1 = 10 %): fixes try scales within it
+    and the window grows by it."""
+    keep_images: bool = False
+    coast_frames: int = 60
+    """When VO fails, predict for at most this many frames with the last valid displacement,
+    turned with the heading state and scaled by the frame interval (constant velocity in the
+    body frame); its covariance grows with every coasted frame."""
+    coast_sigma_mps: float = 0.5
+    """Velocity uncertainty (m/s per axis) while coasting: the k-th coasted frame adds
+    ``k (coast_sigma_mps dt)^2`` to the displacement's variance, so that the summed variance
+    grows like a velocity error, linearly in the time since VO was last valid."""
+    coast_heading_sigma_dps: float = 2.0
+    """Heading uncertainty growth (deg/s) while VO cannot measure the rotation (a strip turn)."""
+    gate_chi2: float | None = CHI2_2DOF_999
+    """Innovation gate on the fixes (see ``gating.innovation_gate``); None turns it off."""
+    relocalize_after: int | None = 10
+    """The filter is lost when its prediction leaves the reference, when the window its
+    uncertainty asks for outgrows the reference, or after this many frames in a row without an
+    accepted fix once its 3-sigma radius exceeds the frame's footprint: the frame is then
+    matched over the whole reference and a fix confirmed by the next frame re-seeds the filter
+    (None: never). A lone false match of a whole-reference search is far likelier than one in
+    a window, hence the confirmation."""
+
+    def __post_init__(self) -> None:
+        if self.window_m is not None and not (math.isfinite(self.window_m) and self.window_m > 0):
+            raise ConfigError(f"navigator: window_m must be positive, got {self.window_m}")
+        for key in (
+            "init_sigma_m",
+            "window_k_sigma",
+            "heading_prior_sigma_deg",
+            "vo_heading_sigma_deg",
+            "track_baseline",
+        ):
+            v = getattr(self, key)
+            if not (math.isfinite(v) and v > 0):
+                raise ConfigError(f"navigator: {key} must be positive, got {v}")
+        for key in ("window_margin", "scale_sigma", "coast_sigma_mps", "coast_heading_sigma_dps"):
+            v = getattr(self, key)
+            if not (math.isfinite(v) and v >= 0):
+                raise ConfigError(f"navigator: {key} must be >= 0, got {v}")
+        if int(self.coast_frames) != self.coast_frames or self.coast_frames < 0:
+            raise ConfigError("navigator: coast_frames must be an integer >= 0")
+        if not math.isfinite(self.min_confidence):
+            raise ConfigError(
+                f"navigator: min_confidence must be finite, got {self.min_confidence}"
+            )
+        if self.gate_chi2 is not None and not (
+            math.isfinite(self.gate_chi2) and self.gate_chi2 > 0
+        ):
+            raise ConfigError(
+                f"navigator: gate_chi2 must be positive or None, got {self.gate_chi2}"
+            )
+        if self.relocalize_after is not None and (
+            int(self.relocalize_after) != self.relocalize_after or self.relocalize_after < 1
+        ):
+            raise ConfigError("navigator: relocalize_after must be an integer >= 1 or None")

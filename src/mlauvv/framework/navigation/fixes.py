@@ -1,0 +1,123 @@
+"""Asking a pipeline for a fix with what the state knows, and confirming relocalisations.
+
+:func:`request_fix` speaks the ``locate`` contract: window from the state, ``heading_deg`` and
+``heading_sigma_deg`` from the heading filter, ``scale_sigma``; the fix answers with
+``extras["heading_deg"]``/``["heading_sigma_deg"]``. Where the installed ``locate`` does not take
+those yet, the frame is warped with the state's heading instead, and a heading uncertainty wider
+than one step is searched here: the best confidence over headings ``HEADING_STEP_DEG`` apart,
+then a quarter step around it, refined by a parabola.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import inspect
+import math
+import os
+from typing import Any
+
+import numpy as np
+
+from mlauvv.framework.core.types import Frame, Measurement, ReferenceMap
+
+HEADING_STEP_DEG = float(os.environ.get("HSTEP", "10"))
+"""Spacing of the navigator's own heading search (used only where locate has none)."""
+MAX_HEADINGS = 36
+
+
+def with_heading(frame: Frame, heading_deg: float) -> Frame:
+    """``frame`` as the navigator believes it: its heading prior replaced by ``heading_deg``."""
+    return Frame(dataclasses.replace(frame.record, heading=float(heading_deg) % 360.0), frame.image)
+
+
+@functools.cache
+def _locate_takes_heading() -> bool:
+    from mlauvv.framework.evaluation.localize import locate
+
+    return "heading_sigma_deg" in inspect.signature(locate).parameters
+
+
+def request_fix(
+    pipeline: Any,
+    frame: Frame,
+    reference: ReferenceMap,
+    prior: np.ndarray | None,
+    *,
+    window_m: float,
+    heading_deg: float,
+    heading_sigma_deg: float,
+    scale_sigma: float = 0.0,
+) -> Measurement:
+    """A fix of ``frame`` from ``pipeline`` (prior None: the whole reference)."""
+    from mlauvv.framework.evaluation.localize import locate
+
+    if _locate_takes_heading():
+        return locate(
+            pipeline,
+            frame,
+            reference,
+            prior,
+            window_m=window_m,
+            heading_deg=float(heading_deg) % 360.0,
+            heading_sigma_deg=float(heading_sigma_deg),
+            scale_sigma=float(scale_sigma),
+        )
+    span = min(3.0 * heading_sigma_deg, 180.0)
+    if span < HEADING_STEP_DEG:
+        return locate(
+            pipeline, with_heading(frame, heading_deg), reference, prior, window_m=window_m
+        )
+    # Coarse: headings HEADING_STEP_DEG apart over +-3 sigma (all around when unknown); fine: a
+    # quarter step around the best, then a parabola through the fine confidences.
+    n = min(MAX_HEADINGS, 2 * math.ceil(span / HEADING_STEP_DEG) + 1)
+    step = 360.0 / n if span >= 180.0 else HEADING_STEP_DEG
+    coarse = heading_deg + (np.arange(n) - (n - 1) / 2) * step
+    tries = {float(h): _at(pipeline, frame, reference, prior, window_m, h) for h in coarse}
+    best = max(tries, key=lambda h: _score(tries[h]))
+    if not tries[best].valid:
+        return tries[best]
+    fine = step / 4
+    for h in (best - 2 * fine, best - fine, best + fine, best + 2 * fine):
+        tries.setdefault(h, _at(pipeline, frame, reference, prior, window_m, h))
+    best = max(tries, key=lambda h: _score(tries[h]))
+    found = best
+    a, b, c = (_score(tries.get(best + d * fine, tries[best])) for d in (-1, 0, 1))
+    if np.isfinite([a, b, c]).all() and (a - 2 * b + c) < 0:
+        found += float(np.clip(0.5 * (a - c) / (a - 2 * b + c), -0.5, 0.5)) * fine
+    fix = tries[best]
+    extras = {**fix.extras, "heading_deg": found % 360.0, "heading_sigma_deg": fine}
+    extras["headings_tried"] = len(tries)
+    total = float(np.nansum([t.runtime_ms for t in tries.values()]))
+    return fix.with_(extras=extras, runtime_ms=total)
+
+
+def _at(pipeline, frame, reference, prior, window_m, heading) -> Measurement:
+    from mlauvv.framework.evaluation.localize import locate
+
+    return locate(pipeline, with_heading(frame, heading), reference, prior, window_m=window_m)
+
+
+def _score(m: Measurement) -> float:
+    return float(m.confidence) if m.valid and np.isfinite(m.confidence) else -np.inf
+
+
+def confirm(
+    fix: Measurement, candidate: np.ndarray | None, vo: Measurement | None
+) -> tuple[Measurement, np.ndarray | None]:
+    """A whole-reference fix re-seeds the filter only when the previous frame's one, moved
+    by this frame's VO displacement, agrees with it: a lone false match must not win."""
+    if fix.status != "relocalised":
+        return fix, candidate
+    if candidate is not None:
+        moved = vo.position if vo is not None and vo.valid else np.zeros(2)
+        spread = 0.0
+        if vo is not None and vo.valid and vo.covariance is not None:
+            spread = float(np.sqrt(max(np.trace(vo.covariance), 0.0)))
+        if np.linalg.norm(fix.position - (candidate + moved)) <= max(10.0, 3 * spread):
+            return fix, None
+    unconfirmed = fix.with_(
+        valid=False,
+        reason="unconfirmed whole-reference fix: waiting for the next frame to agree",
+    )
+    return unconfirmed, fix.position.copy()
