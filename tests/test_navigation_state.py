@@ -235,3 +235,50 @@ def test_priors_replaced_by_the_state_do_not_touch_the_flight_records():
     before = [dataclasses.replace(r) for r in flight.records]
     list(make_nav().run(flight, rng=np.random.default_rng(0)))
     assert flight.records == before
+
+
+# --- through the command line ----------------------------------------------------------------
+
+
+def _folder_without(tmp_path, which):
+    from mlauvv.datasets.folder import write_flight_folder
+    from mlauvv.datasets.synthetic import render_flight
+
+    fl = render_flight(seed=3, preset="small", n_frames=8)
+    if which == "column":
+        records = [dataclasses.replace(r, heading=None) for r in fl.records]
+    else:  # holes: every third heading empty
+        records = [
+            dataclasses.replace(r, heading=None) if r.index % 3 == 1 else r for r in fl.records
+        ]
+    write_flight_folder(fl.with_records(records), tmp_path / which)
+    return tmp_path / which
+
+
+@pytest.mark.parametrize("which", ["column", "holes"])
+def test_fly_takes_a_flight_without_heading_column_or_with_holes_in_it(tmp_path, capsys, which):
+    from mlauvv.cli import main
+
+    folder = _folder_without(tmp_path, which)
+    header = (folder / "poses.csv").read_text().splitlines()[0]
+    assert ("heading" in header) == (which == "holes")
+    run = tmp_path / "run.mcap"
+    assert main(["fly", str(folder), "--particles", "300", "--out", str(run)]) == 0
+    assert "nextpf q=2.57" in capsys.readouterr().out
+
+
+def test_fly_refuses_a_reference_without_texture_in_one_line(tmp_path, capsys):
+    import cv2
+
+    from mlauvv.cli import main
+    from mlauvv.datasets.folder import write_flight_folder
+    from mlauvv.datasets.synthetic import render_flight
+
+    fl = render_flight(seed=3, preset="small", n_frames=3)
+    write_flight_folder(fl, tmp_path / "f")
+    ref = tmp_path / "f" / "reference" / "reference.png"
+    img = cv2.imread(str(ref), cv2.IMREAD_UNCHANGED)
+    cv2.imwrite(str(ref), np.full_like(img, 100))
+    assert main(["fly", str(tmp_path / "f"), "--out", str(tmp_path / "r.mcap")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "has no texture" in err and len(err.splitlines()) == 1
