@@ -3,8 +3,8 @@
 :func:`request_fix` speaks the ``locate`` contract: window from the state, ``heading_deg`` and
 ``heading_sigma_deg`` from the heading filter, ``scale_sigma``; the fix answers with
 ``extras["heading_deg"]``/``["heading_sigma_deg"]``. Where the installed ``locate`` does not take
-those yet, the frame is warped with the state's heading instead, and a heading uncertainty wider
-than one step is searched here: the best confidence over headings ``HEADING_STEP_DEG`` apart,
+those yet, the frame is warped with the state's heading instead, and a heading known to worse than
++-30 deg (3 sigma) is searched here: the best confidence over headings ``HEADING_STEP_DEG`` apart,
 then a quarter step around it, refined by a parabola.
 """
 
@@ -24,6 +24,11 @@ from mlauvv.framework.core.types import Frame, Measurement, ReferenceMap
 HEADING_STEP_DEG = float(os.environ.get("HSTEP", "10"))
 """Spacing of the navigator's own heading search (used only where locate has none)."""
 MAX_HEADINGS = 36
+SEARCH_ABOVE_DEG = 30.0
+"""The navigator's own search runs only when 3 sigma of the heading exceeds this: edge
+matching tolerates a few degrees, and on the synthetic world the best confidence over headings
+is 5-15 deg off often enough that searching at every frame made the heading worse (9 deg mean
+error over 250 frames of seed 0, against 0.6 deg without)."""
 
 
 def with_heading(frame: Frame, heading_deg: float) -> Frame:
@@ -64,7 +69,7 @@ def request_fix(
             scale_sigma=float(scale_sigma),
         )
     span = min(3.0 * heading_sigma_deg, 180.0)
-    if span < HEADING_STEP_DEG:
+    if span <= SEARCH_ABOVE_DEG:
         return locate(
             pipeline, with_heading(frame, heading_deg), reference, prior, window_m=window_m
         )
@@ -86,7 +91,9 @@ def request_fix(
     if np.isfinite([a, b, c]).all() and (a - 2 * b + c) < 0:
         found += float(np.clip(0.5 * (a - c) / (a - 2 * b + c), -0.5, 0.5)) * fine
     fix = tries[best]
-    extras = {**fix.extras, "heading_deg": found % 360.0, "heading_sigma_deg": fine}
+    # The sigma is a full coarse step: on the synthetic world the best confidence is a few
+    # degrees off often enough that a quarter step made the heading state confidently wrong.
+    extras = {**fix.extras, "heading_deg": found % 360.0, "heading_sigma_deg": step}
     extras["headings_tried"] = len(tries)
     total = float(np.nansum([t.runtime_ms for t in tries.values()]))
     return fix.with_(extras=extras, runtime_ms=total)

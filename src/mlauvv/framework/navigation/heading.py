@@ -105,6 +105,12 @@ class HeadingState:
         self.mean, self.var = float(measured_deg) % 360.0, float(sigma_deg) ** 2
 
 
+LENGTH_TOLERANCE = 0.1
+"""Largest relative difference between the distance VO flew and the one the fixes show."""
+TRACK_FLOOR_DEG = 2.0
+"""A track heading is never taken as better than this (fix covariances are optimistic)."""
+
+
 @dataclass
 class TrackHeading:
     """The heading seen from the track: accepted fixes against VO integrated between them.
@@ -144,10 +150,15 @@ class TrackHeading:
         base = math.hypot(fe, fn)
         spread = math.sqrt(self.anchor_var + max(float(var), 0.0) + self.moved_var)
         vo_len = math.hypot(*self.moved)
-        if base < max(self.min_baseline_m, 8.0 * spread) or vo_len < 0.5 * base:
+        if base < max(self.min_baseline_m, 8.0 * spread):
+            return None
+        if abs(vo_len / base - 1.0) > LENGTH_TOLERANCE:
+            # VO and the fixes disagree on the distance flown: one of the fixes is a false
+            # match that passed the gate (seen on the synthetic world: 20-30 m off). Skip.
+            self.restart(position, var)
             return None
         # Bearings clockwise from north: atan2(east, north).
         delta = wrap180(math.degrees(math.atan2(fe, fn) - math.atan2(*self.moved)))
-        sigma = max(math.degrees(spread / base), 0.5)
+        sigma = max(math.degrees(spread / base), TRACK_FLOOR_DEG)
         self.restart(position, var)
         return delta, sigma
