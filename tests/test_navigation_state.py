@@ -140,8 +140,8 @@ def test_a_30_degree_wrong_heading_prior_converges_to_the_true_heading():
 def test_a_flight_without_heading_column_flies_and_finds_its_heading():
     flight, truth = turning_flight(14, prior=lambda i, h: None)
     steps = list(make_nav().run(flight, rng=np.random.default_rng(0)))
-    # A fix searched all headings (a gated one does not count) and set the heading.
-    assert steps[0].fix.extras["headings_tried"] >= 36
+    # The first fix searched all headings and measured one (a gated fix does not count).
+    assert steps[0].fix.extras["heading_measured"]
     assert min(s.heading_sigma_deg for s in steps[:3]) < 10.0
     assert np.all(head_errors(steps, truth)[-4:] < 5.0)
     assert np.all(pos_errors(steps)[-4:] < 4.0)

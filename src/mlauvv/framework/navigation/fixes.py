@@ -94,7 +94,7 @@ def request_fix(
     # The sigma is a full coarse step: on the synthetic world the best confidence is a few
     # degrees off often enough that a quarter step made the heading state confidently wrong.
     extras = {**fix.extras, "heading_deg": found % 360.0, "heading_sigma_deg": step}
-    extras["headings_tried"] = len(tries)
+    extras["headings_tried"], extras["heading_measured"] = len(tries), True
     total = float(np.nansum([t.runtime_ms for t in tries.values()]))
     return fix.with_(extras=extras, runtime_ms=total)
 

@@ -384,6 +384,8 @@ def _correct_heading(heading: HeadingState, track: TrackHeading, fix: Measuremen
         return
     h = fix.extras.get("heading_deg")
     hs = fix.extras.get("heading_sigma_deg")
+    if fix.extras.get("heading_measured") is False:
+        h = hs = None  # the heading it was asked with, echoed: no information
     if fix.status == "relocalised":
         track.restart(fix.position, _var(fix))
         if _finite(h) and _finite(hs):
