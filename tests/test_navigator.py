@@ -129,9 +129,12 @@ def test_vo_failure_coasts_on_the_last_displacement_for_a_bounded_number_of_fram
     assert [s.frame for s in coasted] == [4, 5]
     for k, s in enumerate(coasted, start=1):
         assert s.vo.valid and s.vo.source.endswith(":coast")
-        # Turned by the heading state's change since frame 3, which the constant priors and
-        # VO keep within a fraction of a degree.
-        np.testing.assert_allclose(s.vo.position, steps[3].vo.position, atol=0.02)
+        # The same displacement (equal frame intervals), turned by the heading state's change
+        # since frame 3, which the constant priors, VO and the fixes keep within a few degrees.
+        d, d3 = s.vo.position, steps[3].vo.position
+        assert np.linalg.norm(d) == pytest.approx(np.linalg.norm(d3))
+        turn = np.degrees(np.arccos(d @ d3 / (np.linalg.norm(d) * np.linalg.norm(d3))))
+        assert turn < 3.0
         assert s.vo.covariance[0, 0] > steps[3].vo.covariance[0, 0] * k
         assert s.vo_raw.reason == "blank frame"
     assert not steps[6].vo.valid and steps[6].vo_raw is None

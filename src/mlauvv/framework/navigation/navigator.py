@@ -33,6 +33,14 @@ from mlauvv.framework.navigation.gating import (
     ungate,
 )
 from mlauvv.framework.navigation.heading import HeadingState, TrackHeading, wrap180
+from mlauvv.framework.navigation.loop_helpers import (
+    check_footprint,
+    check_reference_texture,
+    correct_heading,
+    finite,
+    variance,
+    widen_by_heading,
+)
 from mlauvv.framework.navigation.windows import (
     footprint_m,
     footprint_side_m,
@@ -120,7 +128,7 @@ class Navigator:
                 f"navigator: {which} has no reference map to match frames against "
                 "(give its manifest a [reference] image with a world file, or a GeoTIFF)"
             )
-        _check_reference_texture(ref)
+        check_reference_texture(ref)
         prev: Frame | None = None
         heading = HeadingState()
         track = TrackHeading(0.0)
@@ -133,7 +141,7 @@ class Navigator:
             vo_meas: Measurement | None = None
             vo_raw: Measurement | None = None
             if prev is None:
-                _check_footprint(frame, ref)
+                check_footprint(frame, ref)
                 mean0 = self._start(frame, start)
                 self.start_ = mean0
                 self.fuser.initialize(mean0, np.eye(2) * cfg.init_sigma_m**2, rng=rng)
@@ -145,7 +153,7 @@ class Navigator:
                 vo_meas = self._vo(prev, frame, heading, faults, stage)
                 if vo_meas.valid:
                     last_vo, coasted = (vo_meas, heading.mean, dt), 0
-                    track.add_vo(vo_meas.position, _var(vo_meas))
+                    track.add_vo(vo_meas.position, variance(vo_meas))
                 elif last_vo is not None and coasted < cfg.coast_frames:
                     coasted += 1
                     vo_raw = vo_meas
@@ -191,7 +199,15 @@ class Navigator:
                 k=k,
             )
             fix = self._fix(
-                frame, ref, prediction, choice.pipeline, faults, stage, lost, window, heading
+                frame,
+                ref,
+                prediction,
+                choice.pipeline,
+                faults,
+                stage,
+                lost,
+                window,
+                heading,
             )
             if lost is not None:
                 fix, candidate = confirm(fix, candidate, vo_meas)
@@ -200,7 +216,7 @@ class Navigator:
             fix = innovation_gate(fix, prediction, predicted.covariance, cfg.gate_chi2)
             misses = 0 if fix.valid else misses + 1
             status = self._timed(stage, "update", fuse_fix, self.fuser, fix, rng, cfg.init_sigma_m)
-            _correct_heading(heading, track, fix)
+            correct_heading(heading, track, fix)
             est = self.fuser.estimate()
             step = Step(
                 frame=frame.index,
@@ -236,7 +252,7 @@ class Navigator:
         rotation it measured (or, when it fails, by the priors' change, with growing variance)."""
         cfg = self.config
         turn_prior = 0.0
-        if _finite(prev.heading) and _finite(frame.heading):
+        if finite(prev.heading) and finite(frame.heading):
             turn_prior = wrap180(frame.heading - prev.heading)
         pair = (with_heading(prev, heading.mean), with_heading(frame, heading.mean + turn_prior))
         meas = self._contain(faults, frame, "vo", self._vo_name, stage, self.vo.estimate, *pair)
@@ -256,8 +272,8 @@ class Navigator:
         dt = frame.timestamp - prev.timestamp
         if meas.valid:
             turn = meas.extras.get("dheading_deg", turn_prior)
-            heading.predict(turn if _finite(turn) else turn_prior, cfg.vo_heading_sigma_deg**2)
-            return _widen_by_heading(meas, heading.sigma)
+            heading.predict(turn if finite(turn) else turn_prior, cfg.vo_heading_sigma_deg**2)
+            return widen_by_heading(meas, heading.sigma)
         step = dt if np.isfinite(dt) and dt > 0 else 1.0
         heading.predict(turn_prior, (cfg.coast_heading_sigma_dps * step) ** 2)
         return meas
@@ -355,66 +371,3 @@ class Navigator:
         except Exception as exc:  # a faulty plugin must not end the flight; it is logged instead
             faults.append(Fault(frame.index, key, str(plugin), f"{type(exc).__name__}: {exc}"))
             return None
-
-
-def _finite(x: Any) -> bool:
-    return x is not None and bool(np.isfinite(x))
-
-
-def _widen_by_heading(meas: Measurement, sigma_deg: float) -> Measurement:
-    """A displacement turned into map axes with an uncertain heading is uncertain across
-    its direction by ``sigma * |d|`` (small-angle)."""
-    if meas.covariance is None or not np.isfinite(sigma_deg):
-        return meas
-    d = meas.position
-    across = np.array([-d[1], d[0]])
-    s = np.deg2rad(min(sigma_deg, 90.0))
-    return meas.with_(covariance=meas.covariance + s * s * np.outer(across, across))
-
-
-def _var(m: Measurement) -> float:
-    """Mean per-axis variance of a measurement (0 without covariance)."""
-    return 0.0 if m.covariance is None else float(np.trace(m.covariance)) / 2
-
-
-def _correct_heading(heading: HeadingState, track: TrackHeading, fix: Measurement) -> None:
-    """Take the heading a fix found (contract: ``extras["heading_deg"]``/``["heading_sigma_deg"]``)
-    and the one the track between accepted fixes shows."""
-    if not fix.valid:
-        return
-    h = fix.extras.get("heading_deg")
-    hs = fix.extras.get("heading_sigma_deg")
-    if fix.extras.get("heading_measured") is False:
-        h = hs = None  # the heading it was asked with, echoed: no information
-    if fix.status == "relocalised":
-        track.restart(fix.position, _var(fix))
-        if _finite(h) and _finite(hs):
-            heading.reset(float(h), max(float(hs), 1e-3))
-        return
-    if _finite(h) and _finite(hs):
-        heading.update(float(h), max(float(hs), 1e-3))
-    seen = track.add_fix(fix.position, _var(fix))
-    if seen is not None:
-        heading.update(heading.mean + seen[0], seen[1])
-
-
-def _check_reference_texture(ref: ReferenceMap) -> None:
-    gray = ref.gray if ref.valid is None else ref.gray[ref.valid]
-    std = float(gray.std()) if gray.size else 0.0
-    if std < 1.0:
-        raise DataError(
-            f"navigator: reference {ref.source or ''} has no texture (gray std {std:.2f}): "
-            "there is nothing to match frames against".replace("reference  ", "reference ")
-        )
-
-
-def _check_footprint(frame: Frame, ref: ReferenceMap) -> None:
-    w, h = footprint_m(frame.camera, frame.altitude)
-    e0, n0, e1, n1 = ref.extent()
-    rw, rh = e1 - e0, n1 - n0
-    if not ((w <= rw and h <= rh) or (h <= rw and w <= rh)):
-        raise DataError(
-            f"navigator: frame {frame.index} ({frame.name}) covers {w:.0f} x {h:.0f} m from "
-            f"{frame.altitude:g} m, more than the whole {rw:.0f} x {rh:.0f} m reference "
-            f"{ref.source or ''}: nothing to match it in (a larger reference, or lower frames)"
-        )

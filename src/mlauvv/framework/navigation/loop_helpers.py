@@ -1,0 +1,75 @@
+"""Helpers of the navigation loop: bad input checked up front, heading corrections, VO widening."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from mlauvv.errors import DataError
+from mlauvv.framework.core.types import Frame, Measurement, ReferenceMap
+from mlauvv.framework.navigation.heading import HeadingState, TrackHeading
+from mlauvv.framework.navigation.windows import footprint_m
+
+
+def finite(x: Any) -> bool:
+    return x is not None and bool(np.isfinite(x))
+
+
+def widen_by_heading(meas: Measurement, sigma_deg: float) -> Measurement:
+    """A displacement turned into map axes with an uncertain heading is uncertain across
+    its direction by ``sigma * |d|`` (small-angle)."""
+    if meas.covariance is None or not np.isfinite(sigma_deg):
+        return meas
+    d = meas.position
+    across = np.array([-d[1], d[0]])
+    s = np.deg2rad(min(sigma_deg, 90.0))
+    return meas.with_(covariance=meas.covariance + s * s * np.outer(across, across))
+
+
+def variance(m: Measurement) -> float:
+    """Mean per-axis variance of a measurement (0 without covariance)."""
+    return 0.0 if m.covariance is None else float(np.trace(m.covariance)) / 2
+
+
+def correct_heading(heading: HeadingState, track: TrackHeading, fix: Measurement) -> None:
+    """Take the heading a fix found (contract: ``extras["heading_deg"]``/``["heading_sigma_deg"]``)
+    and the one the track between accepted fixes shows."""
+    if not fix.valid:
+        return
+    h = fix.extras.get("heading_deg")
+    hs = fix.extras.get("heading_sigma_deg")
+    if fix.extras.get("heading_measured") is False:
+        h = hs = None  # the heading it was asked with, echoed: no information
+    if fix.status == "relocalised":
+        track.restart(fix.position, variance(fix))
+        if finite(h) and finite(hs):
+            heading.reset(float(h), max(float(hs), 1e-3))
+        return
+    if finite(h) and finite(hs):
+        heading.update(float(h), max(float(hs), 1e-3))
+    seen = track.add_fix(fix.position, variance(fix))
+    if seen is not None:
+        heading.update(heading.mean + seen[0], seen[1])
+
+
+def check_reference_texture(ref: ReferenceMap) -> None:
+    gray = ref.gray if ref.valid is None else ref.gray[ref.valid]
+    std = float(gray.std()) if gray.size else 0.0
+    if std < 1.0:
+        raise DataError(
+            f"navigator: reference {ref.source or ''} has no texture (gray std {std:.2f}): "
+            "there is nothing to match frames against".replace("reference  ", "reference ")
+        )
+
+
+def check_footprint(frame: Frame, ref: ReferenceMap) -> None:
+    w, h = footprint_m(frame.camera, frame.altitude)
+    e0, n0, e1, n1 = ref.extent()
+    rw, rh = e1 - e0, n1 - n0
+    if not ((w <= rw and h <= rh) or (h <= rw and w <= rh)):
+        raise DataError(
+            f"navigator: frame {frame.index} ({frame.name}) covers {w:.0f} x {h:.0f} m from "
+            f"{frame.altitude:g} m, more than the whole {rw:.0f} x {rh:.0f} m reference "
+            f"{ref.source or ''}: nothing to match it in (a larger reference, or lower frames)"
+        )
