@@ -282,3 +282,19 @@ def test_fly_refuses_a_reference_without_texture_in_one_line(tmp_path, capsys):
     assert main(["fly", str(tmp_path / "f"), "--out", str(tmp_path / "r.mcap")]) == 2
     err = capsys.readouterr().err.strip()
     assert "has no texture" in err and len(err.splitlines()) == 1
+
+
+def test_priors_that_keep_contradicting_the_heading_state_reset_it():
+    h = HeadingState.start(10.0, 30.0)
+    h.var = 4.0  # confident, and (say) turned half-way round by a false fix
+    h.mean = 190.0
+    for _ in range(4):
+        h.update_prior(10.0)
+        assert abs(wrap180(h.mean - 190.0)) < 1.0  # a few contradicting priors are outvoted
+    h.update_prior(10.0)
+    assert h.mean == pytest.approx(10.0) and h.sigma == pytest.approx(30.0)
+    # A 30 deg-off prior never contradicts beyond 3 sigma of its own noise: no reset.
+    g = HeadingState(40.0, 4.0, prior_var=900.0, prior_max_var=900.0)
+    for _ in range(20):
+        g.update_prior(10.0)
+    assert g.mean == pytest.approx(40.0, abs=1.0)

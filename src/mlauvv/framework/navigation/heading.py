@@ -29,6 +29,8 @@ def wrap180(angle_deg: float) -> float:
 
 PRIOR_MEMORY = 0.05
 """Weight of the newest prior innovation in the running estimate of the priors' own noise."""
+DISAGREE_FRAMES = 5
+"""Priors beyond 3 sigma of the state this many frames in a row reset the heading to them."""
 PRIOR_FLOOR_DEG = 0.5
 """The priors are never trusted to better than this (deg, 1-sigma)."""
 
@@ -48,6 +50,8 @@ class HeadingState:
     var: float = UNKNOWN_SIGMA_DEG**2
     prior_var: float = UNKNOWN_SIGMA_DEG**2
     prior_max_var: float = UNKNOWN_SIGMA_DEG**2
+    disagree: int = 0
+    """Frames in a row whose prior lay beyond 3 sigma of the state (see :meth:`update_prior`)."""
 
     @property
     def sigma(self) -> float:
@@ -75,6 +79,14 @@ class HeadingState:
             return False
         if self.known:
             v2 = wrap180(prior_deg - self.mean) ** 2
+            # Priors that keep contradicting the state beyond 3 sigma of both (at their
+            # configured, generous noise) mean the state is wrong, e.g. turned half-way round
+            # by a false fix at a strip turn: start again from the prior.
+            self.disagree = self.disagree + 1 if v2 > 9.0 * (self.var + self.prior_max_var) else 0
+            if self.disagree >= DISAGREE_FRAMES:
+                self.reset(prior_deg, math.sqrt(self.prior_max_var))
+                self.disagree = 0
+                return True
             est = (1 - PRIOR_MEMORY) * self.prior_var + PRIOR_MEMORY * max(v2 - self.var, 0.0)
             self.prior_var = min(max(est, PRIOR_FLOOR_DEG**2), self.prior_max_var)
         if self.var <= self.prior_var:
