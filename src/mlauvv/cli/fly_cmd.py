@@ -238,7 +238,14 @@ def fly(
     ),
     fuser: str = typer.Option("nextpf", help="Fuser (registry 'fusers')."),
     seed: int = typer.Option(0, min=0, help="Seed of the filter's random numbers."),
-    window_m: float = typer.Option(None, help="Search window side (m); default: the pipeline's."),
+    window_m: float = typer.Option(
+        None,
+        help="Search window side (m), overriding the window from the state (the frame's "
+        "footprint plus a footprint and 3 sigma of the prediction each side).",
+    ),
+    heading_sigma: float = typer.Option(
+        30.0, help="1-sigma error of the heading priors (deg); the heading state starts with it."
+    ),
     min_confidence: float = typer.Option(0.0, help="Fixes with lower confidence are gated out."),
     gate_chi2: float = typer.Option(
         CHI2_2DOF_999,
@@ -268,6 +275,7 @@ def fly(
         seed=seed,
         navigator=NavigatorConfig(
             window_m=window_m,
+            heading_prior_sigma_deg=heading_sigma,
             min_confidence=min_confidence,
             gate_chi2=gate_chi2 if gate_chi2 > 0 else None,
         ),
