@@ -139,6 +139,8 @@ class TrackHeading:
     anchor_var: float = 0.0
     moved: tuple[float, float] = (0.0, 0.0)
     moved_var: float = 0.0
+    pending: float | None = None
+    """A track heading the state refused as too far off, waiting for the next to agree."""
 
     def restart(self, position=None, var: float = 0.0) -> None:
         self.anchor = None if position is None else (float(position[0]), float(position[1]))

@@ -8,7 +8,7 @@ import numpy as np
 
 from mlauvv.errors import DataError
 from mlauvv.framework.core.types import Frame, Measurement, ReferenceMap
-from mlauvv.framework.navigation.heading import HeadingState, TrackHeading
+from mlauvv.framework.navigation.heading import HeadingState, TrackHeading, wrap180
 from mlauvv.framework.navigation.windows import footprint_m
 
 
@@ -49,8 +49,19 @@ def correct_heading(heading: HeadingState, track: TrackHeading, fix: Measurement
     if finite(h) and finite(hs):
         heading.update(float(h), max(float(hs), 1e-3))
     seen = track.add_fix(fix.position, variance(fix))
-    if seen is not None:
-        heading.update(heading.mean + seen[0], seen[1])
+    if seen is None:
+        return
+    delta, sigma = seen
+    if heading.update(heading.mean + delta, sigma):
+        track.pending = None
+    elif track.pending is not None and abs(wrap180(delta - track.pending)) < 20.0:
+        # Two track headings in a row, each far beyond the state's sigma and agreeing: the
+        # state is the one that is wrong (a template match turned half-way round: edge and
+        # gradient-orientation matching cannot tell 180 deg apart on straight roads).
+        heading.reset(heading.mean + delta, 2.0 * sigma)
+        track.pending = None
+    else:
+        track.pending = delta
 
 
 def check_reference_texture(ref: ReferenceMap) -> None:
