@@ -19,13 +19,13 @@ class NavigatorConfig:
     ``window_k_sigma`` sigma of the predicted position each side; see ``windows``)."""
     window_k_sigma: float = 3.0
     """Sigmas of the predicted position (and heading) the search window allows each side."""
-    window_margin: float = 1.0
+    window_margin: float = 2.0
     """Margin each side of the footprint, in footprints, added to the k sigma: a window that
-    hugs the prediction makes every peak in it, true or false, pass the innovation gate
-    (measured on the synthetic world: mean error 33 m with a 10 m margin, 300 frames of seed
-    0), while a false peak in a wider window mostly lands outside the gate. One footprint each
-    side is 130 m at 60 m altitude and 1,300 m at 600 m, where a 1,300 m window was found to
-    work."""
+    hugs the prediction makes every peak in it, true or false, pass the innovation gate, while
+    a false peak in a wider window mostly lands outside the gate. On ``synthetic:0`` (1,443
+    frames, the flight this was chosen on) the fused mean error was 5.09 m with 1 footprint,
+    4.07 m with 1.5 and 3.71 m with 2 (a 200 m window gave 3.71 m); see the report for a
+    held-out seed."""
     min_confidence: float = 0.0
     """Fixes whose confidence is below this are refused (logged invalid, not fused)."""
     init_sigma_m: float = 5.0
