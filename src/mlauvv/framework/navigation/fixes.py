@@ -57,8 +57,8 @@ def request_fix(
     """A fix of ``frame`` from ``pipeline`` (prior None: the whole reference)."""
     from mlauvv.framework.evaluation.localize import locate
 
-    if _locate_takes_heading():
-        return locate(
+    if _locate_takes_heading():  # the contract's keywords (the installed locate may predate it)
+        return locate(  # type: ignore[call-arg, unused-ignore]
             pipeline,
             frame,
             reference,

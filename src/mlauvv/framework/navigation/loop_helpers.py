@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, TypeGuard
 
 import numpy as np
 
@@ -12,7 +12,7 @@ from mlauvv.framework.navigation.heading import HeadingState, TrackHeading, wrap
 from mlauvv.framework.navigation.windows import footprint_m
 
 
-def finite(x: Any) -> bool:
+def finite(x: Any) -> TypeGuard[float]:
     return x is not None and bool(np.isfinite(x))
 
 
@@ -41,13 +41,14 @@ def correct_heading(heading: HeadingState, track: TrackHeading, fix: Measurement
     hs = fix.extras.get("heading_sigma_deg")
     if fix.extras.get("heading_measured") is False:
         h = hs = None  # the heading it was asked with, echoed: no information
+    found = (float(h), max(float(hs), 1e-3)) if finite(h) and finite(hs) else None
     if fix.status == "relocalised":
         track.restart(fix.position, variance(fix))
-        if finite(h) and finite(hs):
-            heading.reset(float(h), max(float(hs), 1e-3))
+        if found is not None:
+            heading.reset(*found)
         return
-    if finite(h) and finite(hs):
-        heading.update(float(h), max(float(hs), 1e-3))
+    if found is not None:
+        heading.update(*found)
     seen = track.add_fix(fix.position, variance(fix))
     if seen is None:
         return
