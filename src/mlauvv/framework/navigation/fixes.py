@@ -14,21 +14,20 @@ import dataclasses
 import functools
 import inspect
 import math
-import os
 from typing import Any
 
 import numpy as np
 
 from mlauvv.framework.core.types import Frame, Measurement, ReferenceMap
 
-HEADING_STEP_DEG = float(os.environ.get("HSTEP", "10"))
+HEADING_STEP_DEG = 10.0
 """Spacing of the navigator's own heading search (used only where locate has none)."""
 MAX_HEADINGS = 36
 SEARCH_ABOVE_DEG = 30.0
-"""The navigator's own search runs only when 3 sigma of the heading exceeds this: edge
-matching tolerates a few degrees, and on the synthetic world the best confidence over headings
-is 5-15 deg off often enough that searching at every frame made the heading worse (9 deg mean
-error over 250 frames of seed 0, against 0.6 deg without)."""
+"""A fix searches headings (locate's search, or the navigator's own) only when 3 sigma of the
+heading exceeds this: edge matching tolerates a few degrees, and on the synthetic world the best
+confidence over headings is 5-15 deg off often enough that searching at every frame made the
+heading worse (9 deg mean error over 250 frames of seed 0, against 0.6 deg without)."""
 
 
 def with_heading(frame: Frame, heading_deg: float) -> Frame:
@@ -57,6 +56,7 @@ def request_fix(
     """A fix of ``frame`` from ``pipeline`` (prior None: the whole reference)."""
     from mlauvv.framework.evaluation.localize import locate
 
+    searched = 3.0 * heading_sigma_deg > SEARCH_ABOVE_DEG
     if _locate_takes_heading():  # the contract's keywords (the installed locate may predate it)
         return locate(  # type: ignore[call-arg, unused-ignore]
             pipeline,
@@ -65,11 +65,13 @@ def request_fix(
             prior,
             window_m=window_m,
             heading_deg=float(heading_deg) % 360.0,
-            heading_sigma_deg=float(heading_sigma_deg),
+            # A heading known to +-30 deg is used as is (see SEARCH_ABOVE_DEG): the track and VO
+            # refine it; searching at every frame made it worse on the synthetic world.
+            heading_sigma_deg=float(heading_sigma_deg) if searched else 0.0,
             scale_sigma=float(scale_sigma),
         )
     span = min(3.0 * heading_sigma_deg, 180.0)
-    if span <= SEARCH_ABOVE_DEG:
+    if not searched:
         return locate(
             pipeline, with_heading(frame, heading_deg), reference, prior, window_m=window_m
         )
