@@ -13,7 +13,7 @@ from mlauvv.cli import app, console
 from mlauvv.cli.options import parse_params
 from mlauvv.cli.progress import progress_bar
 from mlauvv.datasets.flightsource import parse_flight_source
-from mlauvv.errors import ConfigError
+from mlauvv.errors import ConfigError, DataError
 from mlauvv.framework.core import safeio
 from mlauvv.framework.core.registry import registries
 from mlauvv.framework.core.types import Flight
@@ -176,7 +176,29 @@ def fly_and_report(
             f"stopped after frame {n} of {len(flight)}; kept "
             + (" and ".join(kept) if kept else "nothing (no --out)"),
         )
+    check_not_all_faulted(result, out=result.record_path or out)
     return result
+
+
+def check_not_all_faulted(result: FlyResult, *, out: Path | None) -> None:
+    """Exit 2 (a :class:`DataError`) when every frame faulted: such a run computed nothing.
+
+    Faults are contained per frame so that one bad frame does not stop a flight; when all of
+    them fault (a reference the pipeline cannot use, a broken plugin) the table is all dead
+    reckoning and exit 0 would read as success.
+    """
+    log = result.log
+    n = len(log.truth)
+    if not n or len({f.frame for f in log.faults}) < n:
+        return
+    first = log.faults[0]
+    why = " ".join(first.error.split())
+    why = why if len(why) <= 200 else why[:197] + "..."
+    where = f"; the run log {out} is kept for inspection" if out is not None else ""
+    raise DataError(
+        f"fly: every frame ({n}) faulted, no result (first: frame {first.frame} {first.stage} "
+        f"{first.plugin}: {why}){where}"
+    )
 
 
 def fly_json(result: FlyResult, flight: Flight, *, out: Path | None, plot: Path | None) -> dict:

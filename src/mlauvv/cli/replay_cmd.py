@@ -16,7 +16,7 @@ from rich.console import Console
 from rich.table import Table
 
 from mlauvv.cli import app, console
-from mlauvv.errors import ConfigError, DataError
+from mlauvv.errors import ConfigError, DataError, PluginError
 from mlauvv.framework.core.metrics import ErrorStats
 from mlauvv.framework.core.qgaussian import check_q
 from mlauvv.framework.core.validate import SWEEP_MAX, check_particles
@@ -85,6 +85,18 @@ def _gate(run: RunData, option: float | None) -> float | None:
     return None if option == 0 else float(option)
 
 
+def _refuse(run: RunData, **kw: Any) -> np.ndarray:
+    """:func:`refuse_run`, with a fuser the logged parameters break named with the file."""
+    try:
+        return refuse_run(run, **kw)
+    except (ConfigError, PluginError) as exc:
+        name = kw.get("fuser") or run.fuser_name
+        raise ConfigError(
+            f"{run.path}: cannot re-fuse with {name!r} and the logged parameters "
+            f"(metadata 'fuser'): {exc}"
+        ) from None
+
+
 def _read(path: Path) -> RunData:
     run = read_run(path)
     if len(run) == 0:
@@ -129,13 +141,13 @@ def replay(
     if all(v is None for v in options) and run.fuser_name == "nextpf":
         if float(run.fuser_params.get("q", 1.0)) != 1.0:
             # As 'mlauvv fly' prints it: the Gaussian PF (q = 1) on the same measurements.
-            q1 = refuse_run(run, params={"q": 1.0})
+            q1 = _refuse(run, params={"q": 1.0})
             extra = {"nextpf q=1 (re-fused)": q1, **extra}
     if any(v is not None for v in options):
         name, params = replay_choice(run, fuser=fuser, q=q, particles=particles)
         s = run.seed if seed is None else seed
         gate = _gate(run, gate_chi2)
-        est = refuse_run(run, fuser=name, params=params, seed=s, gate_chi2=gate)
+        est = _refuse(run, fuser=name, params=params, seed=s, gate_chi2=gate)
         gate_text = "off" if gate is None else f"{gate:g}"
         label = _describe(name, params, s) + ("" if gate == run.gate_chi2 else f" gate {gate_text}")
         extra[f"fused, replayed: {label}"] = est
@@ -171,7 +183,7 @@ def sweep(
     out = np.empty(len(qs))
     for i, q in enumerate(qs):
         name, params = replay_choice(run, fuser="nextpf", q=float(q), particles=particles)
-        est = refuse_run(run, fuser=name, params=params, gate_chi2=gate_chi2)
+        est = _refuse(run, fuser=name, params=params, gate_chi2=gate_chi2)
         out[i] = ErrorStats.of(est, run.truth).mean
     return out
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import re
 import warnings
 from dataclasses import dataclass
@@ -49,6 +50,8 @@ def _dms(value, ref) -> float | None:
     except (TypeError, ValueError):
         return None
     deg = d + m / 60.0 + s / 3600.0
+    if not math.isfinite(deg):  # a rational with a zero denominator: the tag says nothing
+        return None
     return -deg if _clean(ref) in ("S", "W") else deg
 
 
@@ -92,6 +95,9 @@ def read_exif_pose(path: str | Path) -> ExifPose:
     sub = exif.get_ifd(_EXIF_IFD)
     lat = _dms(gps.get(2), gps.get(1)) if 2 in gps else None
     lon = _dms(gps.get(4), gps.get(3)) if 4 in gps else None
+    from mlauvv.framework.core.geo import check_latlon
+
+    check_latlon(lat, lon, where=f"{p}: EXIF GPS", error=ImageReadError)
     alt = None
     if 6 in gps:
         try:

@@ -30,6 +30,7 @@ from mlauvv.datasets import tomlw
 from mlauvv.datasets.manifest import FORMAT, MANIFEST_NAME, VERSION, Manifest, read_manifest
 from mlauvv.datasets.poses import PoseRow, check_monotonic, read_poses_csv, write_poses_csv
 from mlauvv.errors import ConfigError, DataError, GeoreferenceError, ImageReadError, InputError
+from mlauvv.framework.core.georef import north_up
 from mlauvv.framework.core.imageio import image_size, read_image
 from mlauvv.framework.core.safeio import interrupt_signal
 from mlauvv.framework.core.types import CameraIntrinsics, Flight, FrameRecord, ReferenceMap
@@ -146,17 +147,59 @@ def flight_files(flight: Flight) -> list[Path]:
     return files
 
 
+def not_a_file(p: Path) -> str | None:
+    """What ``p`` is when it is not a regular file one can read (None: it is one)."""
+    import stat
+
+    try:
+        mode = p.stat().st_mode
+    except FileNotFoundError:
+        return "a broken link" if p.is_symlink() else "missing"
+    except OSError as exc:
+        return f"unreadable ({exc.strerror or exc})"
+    if stat.S_ISREG(mode):
+        return None
+    for test, what in ((stat.S_ISDIR, "a folder"), (stat.S_ISFIFO, "a FIFO"),
+                       (stat.S_ISSOCK, "a socket"), (stat.S_ISCHR, "a device"),
+                       (stat.S_ISBLK, "a device")):  # fmt: skip
+        if test(mode):
+            return what
+    return "not a regular file"
+
+
+def refuse_odd_entries(paths: list[Path], *, where: str, path: Path | None = None) -> None:
+    """Refuse, in one line, entries among ``paths`` that are not regular files.
+
+    A broken link, a FIFO (reading it blocks) or a folder among the frames is a mistake in the
+    data; dropping it silently would fly a different flight than the user's.
+    """
+    odd = [(p, w) for p in paths if (w := not_a_file(p)) is not None]
+    if odd:
+        shown = ", ".join(f"{p.name} ({w})" for p, w in odd[:5])
+        more = f" and {len(odd) - 5} more" if len(odd) > 5 else ""
+        raise ImageReadError(
+            f"{where}: {len(odd)} match(es) are not image files: {shown}{more}; remove them or "
+            "narrow the pattern",
+            path=path,
+        )
+
+
 def _frame_paths(m: Manifest) -> list[Path]:
     if m.frames_files is not None:
         paths = [m.resolve(f) for f in m.frames_files]
         for p in paths:
-            if not p.is_file():
+            why = not_a_file(p)
+            if why == "missing":
                 raise ImageReadError(f"manifest {m.path}: frame file not found: {p}", path=p)
+            if why is not None:
+                raise ImageReadError(f"manifest {m.path}: frame {p} is {why}", path=p)
         return paths
     pattern = m.frames_glob or ""
     base = Path(pattern).expanduser()
     full = str(base) if base.is_absolute() else globlib.escape(str(m.folder)) + "/" + pattern
-    paths = sorted((Path(p) for p in globlib.glob(full) if Path(p).is_file()), key=str)
+    found = [Path(p) for p in globlib.glob(full)]
+    refuse_odd_entries(found, where=f"manifest {m.path}: [frames] glob {pattern!r}", path=m.path)
+    paths = sorted(found, key=str)
     if not paths:
         raise ImageReadError(
             f"manifest {m.path}: [frames] glob {pattern!r} matches no file in {m.folder}",
@@ -263,10 +306,47 @@ def _cameras(m: Manifest, frame_paths: list[Path]) -> list[CameraIntrinsics]:
             else:
                 fx, fy, cx, cy = cam.pixels
                 bw, bh = base_size
+                _check_principal_point(m, cx, cy, bw, bh, stated=cam.size is not None)
                 base = CameraIntrinsics(fx, fy, cx, cy, bw, bh)
+                if (w, h) != (bw, bh):
+                    _check_same_aspect(m, bw, bh, w, h)
                 cache[(w, h)] = base if (w, h) == (bw, bh) else base.scaled(w, h)
         out.append(cache[(w, h)])
     return out
+
+
+def _check_principal_point(m: Manifest, cx: float, cy: float, w: int, h: int, *, stated: bool):
+    """Refuse intrinsics whose principal point is far off the centre of the size they are for.
+
+    Real cameras have it within a few per cent of the centre; one a quarter of the way across
+    (or outside the image) means intrinsics of another image size applied to these frames.
+    """
+    from mlauvv.framework.core.validate import PRINCIPAL_POINT_MAX_OFFSET as k
+
+    for key, c, side in (("cx", cx, w), ("cy", cy, h)):
+        off = abs(c - (side - 1) / 2)
+        if off > k * side:
+            size = "[camera] width x height" if stated else "frames of"
+            fix = "" if stated else ("; if they are for another size, state it as [camera] "
+                                     "width/height and they are scaled to the frames")  # fmt: skip
+            raise DataError(
+                f"manifest {m.path}: [camera] {key} = {c:g} is {off:.0f} px from the centre of "
+                f"{size} {w}x{h} (at most {k:.0%} of the side): intrinsics for another image "
+                f"size?{fix}",
+                path=m.path,
+            )
+
+
+def _check_same_aspect(m: Manifest, bw: int, bh: int, w: int, h: int) -> None:
+    # Scaling intrinsics is right for a resized image, wrong for a crop; another aspect ratio
+    # means a crop (or another camera), which no scaling rule can fix.
+    if abs((w / h) / (bw / bh) - 1) > 0.01:
+        raise DataError(
+            f"manifest {m.path}: the [camera] intrinsics are for {bw}x{bh} images but a frame is "
+            f"{w}x{h}, another aspect ratio (a crop, not a resize); give the intrinsics of these "
+            "frames",
+            path=m.path,
+        )
 
 
 def _make_loader(*, gray: bool) -> Callable[[FrameRecord], np.ndarray]:
@@ -340,7 +420,7 @@ def _reference(m: Manifest) -> ReferenceMap | None:
     if m.reference_gray and image.ndim == 3:
         image = np.ascontiguousarray(image[:, :, 0])  # the file is gray; its 3 channels are equal
     if m.reference_valid is None:
-        return ReferenceMap(image, ref.transform, ref.crs, ref.valid, ref.source)
+        return north_up(ReferenceMap(image, ref.transform, ref.crs, ref.valid, ref.source))
     valid = None
     if m.reference_valid != "all":
         vp = m.resolve(m.reference_valid)
@@ -351,7 +431,8 @@ def _reference(m: Manifest) -> ReferenceMap | None:
                 f"reference is {ref.shape[1]}x{ref.shape[0]}",
                 path=vp,
             )
-    return ReferenceMap(image, ref.transform, ref.crs, valid, ref.source)
+    # North-up last: the valid mask is drawn over the file's own pixel grid.
+    return north_up(ReferenceMap(image, ref.transform, ref.crs, valid, ref.source))
 
 
 def _metadata(m: Manifest) -> dict:

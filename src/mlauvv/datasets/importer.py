@@ -55,7 +55,7 @@ from mlauvv.datasets.track import (
     measure_pair_motion,
 )
 from mlauvv.errors import DataError, GeoreferenceError, InputError, MlauvvError
-from mlauvv.framework.core.geo import from_wgs84, known_crs, utm_epsg, utm_zone
+from mlauvv.framework.core.geo import check_crs, from_wgs84, known_crs, utm_epsg, utm_zone
 from mlauvv.framework.core.georef import find_world_file
 from mlauvv.framework.core.imageio import IMAGE_SUFFIXES, image_size
 from mlauvv.framework.core.times import datetimes_to_seconds, numeric_unit
@@ -125,6 +125,8 @@ def import_flight(
             raise DataError(f"{p} already exists; pass --force to overwrite it", path=p)
     if crs is not None and not crs.upper().startswith("EPSG:"):
         raise InputError(f"--crs must look like EPSG:32617, got {crs!r}")
+    if crs is not None:
+        check_crs(crs, where=f"--crs {crs!r}")
     said: list[str] = []
 
     def warn(msg: str) -> None:
@@ -133,7 +135,7 @@ def import_flight(
 
     notes: dict[str, str] = {"imported_from": str(root.resolve())}
     ref_path, ref = _find_reference(root, reference, notes)
-    frame_paths = _find_frames(root, frames, exclude={ref_path} if ref_path else set())
+    frame_paths = _find_frames(root, frames, exclude={ref_path} if ref_path else set(), warn=warn)
     rows, pose_source = find_pose_source(root, poses, frame_paths, skip={poses_out}, warn=warn)
     notes["pose_source"] = pose_source
     frame_paths, rows = _pair_rows(frame_paths, rows, warn)
@@ -299,12 +301,33 @@ def _find_reference(root: Path, given, notes) -> tuple[Path | None, ReferenceMap
     return found[0], ReferenceMap.from_file(found[0])
 
 
-def _find_frames(root: Path, pattern: str | None, exclude: set[Path]) -> list[Path]:
+def _find_frames(root: Path, pattern: str | None, exclude: set[Path], warn) -> list[Path]:
+    from mlauvv.datasets.folder import not_a_file, refuse_odd_entries
+
     if pattern is not None:
-        paths = sorted(Path(p) for p in globlib.glob(globlib.escape(str(root)) + "/" + pattern))
-        paths = [p for p in paths if p.is_file()]
-        if not paths:
+        found = sorted(Path(p) for p in globlib.glob(globlib.escape(str(root)) + "/" + pattern))
+        if not found:
             raise DataError(f"--frames {pattern!r} matches no file in {root}", path=root)
+        refuse_odd_entries(found, where=f"--frames {pattern!r} in {root}", path=root)
+        # The reference (and anything else georeferenced) is never a frame, nor is a file that
+        # is no image at all (its world file, the GPS CSV, the manifest under a glob of "*").
+        ex = {x.resolve() for x in exclude}
+        refs = [p for p in found if p.resolve() in ex or find_world_file(p) or _is_geotiff(p)]
+        other = [p for p in found if p.suffix.lower() not in IMAGE_SUFFIXES and p not in refs]
+        paths = [p for p in found if p not in refs and p not in other]
+        if not paths:
+            what = "the reference image" if refs else "no image file"
+            names = ", ".join(p.name for p in (refs or other)[:3])
+            raise DataError(
+                f"--frames {pattern!r} matches only {what} ({names}) in {root}; name the frames",
+                path=root,
+            )
+        if refs:
+            warn(f"--frames {pattern!r}: left out the georeferenced image(s) "
+                 f"{', '.join(p.name for p in refs[:3])} (a reference, not a frame)")  # fmt: skip
+        if other:
+            warn(f"--frames {pattern!r}: left out {len(other)} file(s) that are not images: "
+                 f"{', '.join(p.name for p in other[:3])}")  # fmt: skip
         return paths
     by_dir: dict[Path, list[Path]] = {}
     for p in walk(root, IMAGE_SUFFIXES):
@@ -318,6 +341,10 @@ def _find_frames(root: Path, pattern: str | None, exclude: set[Path]) -> list[Pa
             path=root,
         )
     best = max(sorted(by_dir), key=lambda d: len(by_dir[d]))
+    for q in sorted(best.iterdir()):  # found by walking, not named: say what is left out
+        why = not_a_file(q) if q.suffix.lower() in IMAGE_SUFFIXES else None
+        if why is not None:
+            warn(f"{q} is {why}, not a frame; left out")
     return by_dir[best]
 
 
@@ -332,7 +359,12 @@ def _pair_rows(frame_paths, rows, warn) -> tuple[list[Path], list[SourcePose]]:
     dropped = [p.name for p in frame_paths if p.name not in by_name]
     unused = len(by_name) - len(kept)
     if not kept:
-        raise DataError(f"no frame of {frame_paths[0].parent} has a row in the poses source")
+        eg = ", ".join(sorted(by_name)[:2])
+        raise DataError(
+            f"{rows[0].where.split(' line ')[0]}: no row names a frame of "
+            f"{frame_paths[0].parent} (rows name e.g. {eg}; frames are e.g. "
+            f"{', '.join(p.name for p in frame_paths[:2])}); check the file-name column"
+        )
     if dropped:
         warn(f"{len(dropped)} frame(s) have no pose row and are left out: {', '.join(dropped[:5])}")
     if unused:
@@ -391,7 +423,14 @@ def _positions(rows, crs, notes, warn) -> tuple[np.ndarray, str | None]:
     if target is None and has_ll and not any(r.easting is not None for r in rows):
         lat = float(np.median([rows[i].lat for i in has_ll]))
         lon = float(np.median([rows[i].lon for i in has_ll]))
-        target = utm_epsg(utm_zone(lat, lon), lat >= 0)
+        try:
+            target = utm_epsg(utm_zone(lat, lon), lat >= 0)
+        except InputError as exc:  # beyond UTM's latitudes (the poles); name the data
+            raise GeoreferenceError(
+                f"{rows[has_ll[0]].where} and the other rows: median latitude {lat:g}, longitude "
+                f"{lon:g}: {exc}; pass "
+                "--crs with a projection for it"
+            ) from None
     convertible = known_crs(target)
     used = set()
     for i, r in enumerate(rows):
@@ -405,7 +444,10 @@ def _positions(rows, crs, notes, warn) -> tuple[np.ndarray, str | None]:
                     f"{r.where}: cannot convert latitude/longitude to {target}: not a map "
                     "projection PROJ knows (e.g. EPSG:32617, EPSG:26914); pass --crs"
                 )
-            e, nn = from_wgs84(str(target), r.lat, r.lon)
+            try:
+                e, nn = from_wgs84(str(target), r.lat, r.lon)
+            except InputError as exc:  # outside the projection's domain
+                raise GeoreferenceError(f"{r.where}: {exc}") from None
             pos[i] = (float(e), float(nn))
             used.add(f"latitude/longitude converted to {target}")
         elif r.easting is not None:

@@ -183,6 +183,11 @@ def read_manifest(path: str | Path) -> Manifest:
     ref = doc.get("reference")
     if ref is not None and "image" not in ref:
         raise fail("[reference] image is required when the section is present")
+    for key, value in (("crs", doc.get("crs")), ("[reference] crs", (ref or {}).get("crs"))):
+        if value is not None:  # checked here, not when a run log is written half an hour later
+            from mlauvv.framework.core.geo import check_crs
+
+            check_crs(value, where=f"manifest {p}: {key} {value!r}")
     return Manifest(
         path=p,
         name=doc.get("name") or p.parent.name,

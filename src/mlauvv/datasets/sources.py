@@ -17,6 +17,7 @@ from pathlib import Path
 
 from mlauvv.datasets.exif import parse_exif_time, read_exif_pose
 from mlauvv.errors import DataError
+from mlauvv.framework.core.geo import check_latlon
 from mlauvv.framework.core.registry import registries
 
 ALIASES: dict[str, tuple[str, ...]] = {
@@ -86,8 +87,67 @@ def _num(raw: str | None, where: str, path: Path) -> float | None:
     return v
 
 
+_SEPARATORS = ((";", "semicolons"), ("\t", "tabs"), ("|", "'|'"))
+
+
+def text_problem(path: Path) -> str | None:
+    """Why ``path`` is not a comma-separated text table (None: it may be one)."""
+    try:
+        with path.open("rb") as fh:
+            head = fh.read(1 << 20)
+    except OSError as exc:
+        return f"cannot be read ({exc.strerror or exc})"
+    if not head.strip():
+        return "is empty"
+    if b"\x00" in head:
+        return "is binary, not text"
+    try:
+        first = head.decode("utf-8-sig").splitlines()[0]
+    except UnicodeDecodeError:
+        if len(head) < (1 << 20):  # a cut at the 1 MiB mark may split a character
+            return "is not UTF-8 text"
+        first = head.decode("utf-8-sig", errors="ignore").splitlines()[0]
+    if "," not in first:
+        for sep, name in _SEPARATORS:
+            if sep in first and detect_columns(first.split(sep)):
+                return (f"separates its columns with {name}; mlauvv reads comma-separated "
+                        f"CSV (header: {first[:80]!r})")  # fmt: skip
+    return None
+
+
+def pose_log_problem(path: Path, names: set[str]) -> str | None:
+    """Why the CSV ``path`` gives no poses of frames ``names``; None when it is no pose log at
+    all (a CSV of something else) or when it does give poses."""
+    why = text_problem(path)
+    if why is not None:
+        return why
+    with path.open(newline="", encoding="utf-8-sig", errors="replace") as fh:
+        header = next(csv.reader(fh), [])
+    cols = detect_columns(header)
+    has_pos = ("easting" in cols and "northing" in cols) or ("lat" in cols and "lon" in cols)
+    shown = ", ".join(h for h in header[:8])
+    if has_pos and "file" not in cols:
+        return (f"has positions but no file-name column (one of {', '.join(ALIASES['file'])}; "
+                f"header: {shown})")  # fmt: skip
+    if "file" in cols and not has_pos:
+        return f"names files but has no easting/northing or latitude/longitude (header: {shown})"
+    if not has_pos:
+        return None
+    rows, _ = read_gps_csv(path)
+    if _csv_score(rows, names):
+        return None
+    named = {Path(r.file.replace("\\", "/")).name for r in rows}
+    if named & names:
+        return "gives no position on the rows naming the frames (empty cells)"
+    eg, frames = ", ".join(sorted(named)[:2]), ", ".join(sorted(names)[:2])
+    return f"names no frame found (its rows name e.g. {eg}; the frames are e.g. {frames})"
+
+
 def read_gps_csv(path: Path) -> tuple[list[SourcePose], dict[str, str]]:
     """Rows of a GPS/pose CSV and the column mapping used; errors name line and column."""
+    why = text_problem(path)
+    if why is not None:
+        raise DataError(f"{path} {why}", path=path)
     try:
         text = path.read_text(encoding="utf-8-sig")
     except (OSError, UnicodeDecodeError) as exc:
@@ -95,8 +155,10 @@ def read_gps_csv(path: Path) -> tuple[list[SourcePose], dict[str, str]]:
     reader = csv.DictReader(text.splitlines())
     cols = detect_columns(list(reader.fieldnames or []))
     if "file" not in cols:
+        shown = ", ".join((reader.fieldnames or [])[:8])
         raise DataError(
-            f"{path}: no file-name column (one of {', '.join(ALIASES['file'])})", path=path
+            f"{path}: no file-name column (one of {', '.join(ALIASES['file'])}; header: {shown})",
+            path=path,
         )
     out = []
     for line, row in enumerate(reader, start=2):
@@ -129,6 +191,11 @@ def read_gps_csv(path: Path) -> tuple[list[SourcePose], dict[str, str]]:
         if epsg is not None and epsg.isdigit():
             epsg = f"EPSG:{epsg}"
         w, h = num("width"), num("height")
+        lat, lon = num("lat"), num("lon")
+        for field, v in (("lat", lat), ("lon", lon)):
+            at = f"{path.name} line {line}, column {cols.get(field)!r}"
+            check_latlon(v if field == "lat" else None, v if field == "lon" else None, where=at,
+                         error=DataError)  # fmt: skip
         out.append(
             SourcePose(
                 file=file,
@@ -137,8 +204,8 @@ def read_gps_csv(path: Path) -> tuple[list[SourcePose], dict[str, str]]:
                 easting=num("easting"),
                 northing=num("northing"),
                 epsg=epsg,
-                lat=num("lat"),
-                lon=num("lon"),
+                lat=lat,
+                lon=lon,
                 gps_alt=num("gps_alt"),
                 rel_alt=num("rel_alt"),
                 yaw=num("yaw"),
@@ -366,6 +433,23 @@ def find_pose_source(
         _, p, rows, desc = best
         return rows, f"{p.relative_to(root).as_posix()} ({desc})"
     rows = poses_from_exif(frame_paths)
+    # CSVs that look meant as the pose log but give nothing: their fault is the true cause of
+    # a flight without positions (and of the altitude it then cannot calibrate).
+    tried = [
+        (q, why)
+        for q in walk(root, (".csv",))
+        if q.resolve() not in skip and (why := pose_log_problem(q, names)) is not None
+    ]
+    if tried and not any(r.lat is not None for r in rows):
+        q, why = tried[0]
+        more = f" ({len(tried) - 1} other CSV(s) neither)" if len(tried) > 1 else ""
+        raise DataError(
+            f"no poses for the frames: {q.relative_to(root).as_posix()} {why}{more}, and the "
+            "frames have no EXIF GPS; fix the CSV or name one with --poses",
+            path=q,
+        )
+    for q, why in tried:
+        warn(f"{q.relative_to(root).as_posix()} {why}; not used")
     if not any(r.lat is not None for r in rows):
         warn(f"no GPS CSV and no EXIF GPS in {root}: the flight has no positions")
         return rows, "none (no GPS CSV, no EXIF GPS; EXIF times and camera where present)"

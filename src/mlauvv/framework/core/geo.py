@@ -9,6 +9,7 @@ internally (``always_xy``); the functions here take and return ``lat, lon`` expl
 from __future__ import annotations
 
 import functools
+import math
 from collections.abc import Callable
 from typing import Any
 
@@ -68,6 +69,35 @@ def _crs(crs: str) -> Any:
         # Map positions are metres; a geographic CRS would silently take degrees as metres.
         raise GeoreferenceError(f"coordinate system {crs!r} is geographic, not a map projection")
     return out
+
+
+def check_crs(crs: str, *, where: str) -> str:
+    """``crs`` when PROJ knows it as a map projection; else :class:`GeoreferenceError` in one
+    line beginning with ``where`` (the file and key that gave it)."""
+    if not isinstance(crs, str) or not crs.strip():
+        raise GeoreferenceError(f"{where}: an empty coordinate system; give one such as EPSG:32617")
+    try:
+        _crs(crs)
+    except GeoreferenceError as exc:
+        why = " ".join(str(exc).split())
+        why = why if len(why) <= 200 else why[:197] + "..."
+        raise GeoreferenceError(f"{where}: {why} (give one such as EPSG:32617)") from None
+    return crs
+
+
+def check_latlon(
+    lat: float | None, lon: float | None, *, where: str, error: type = InputError
+) -> None:
+    """Refuse a latitude outside [-90, 90] or a longitude outside [-180, 180] degrees.
+
+    Such a value is a typing or unit mistake (or a swapped pair), never a place: wrapping it
+    into range would silently put the flight somewhere else. ``where`` names file and row.
+    """
+    for name, v, top in (("latitude", lat, 90.0), ("longitude", lon, 180.0)):
+        if v is None:
+            continue
+        if not (math.isfinite(v) and -top <= v <= top):
+            raise error(f"{where}: {name} {v:g} is outside [-{top:g}, {top:g}] degrees")
 
 
 def known_crs(crs: str | None) -> bool:

@@ -262,6 +262,62 @@ class ReducedReferenceWarning(UserWarning):
     """A reference over the pixel limit was read at a lower resolution."""
 
 
+class NorthUpWarning(UserWarning):
+    """A rotated reference was resampled north-up (an interpolated copy, not the original)."""
+
+
+def north_up(ref: ReferenceMap) -> ReferenceMap:
+    """``ref`` with north up and east right: flipped (exact) or resampled (bilinear).
+
+    Template matching compares a north-up frame with the reference's pixels, so a reference
+    whose world file has rotation terms (B, D), a negative x scale or a positive y scale is
+    brought to north-up here once, at load, as GDAL's ``gdalwarp`` would: a flip when only the
+    signs are off (no pixel changes value), else a resampling to a grid of the same ground
+    size per pixel (``sqrt|AE - BD|``) covering the rotated image, no-data outside it. A
+    grid over ``MLAUVV_MAX_REFERENCE_PIXELS`` is made coarser.
+    """
+    if ref.is_north_up:
+        return ref
+    import cv2
+
+    a, d, b, e, c, f = ref.transform
+    h, w = ref.shape
+    img, valid = ref.image, ref.valid
+    scale = max(abs(a), abs(e), abs(b), abs(d))
+    if abs(b) <= 1e-9 * scale and abs(d) <= 1e-9 * scale:  # only flipped: exact
+        if a < 0:
+            img, c, a = img[:, ::-1], c + a * (w - 1), -a
+            valid = None if valid is None else valid[:, ::-1]
+        if e > 0:
+            img, f, e = img[::-1], f + e * (h - 1), -e
+            valid = None if valid is None else valid[::-1]
+        return ReferenceMap(np.ascontiguousarray(img), (a, 0.0, 0.0, e, c, f), ref.crs,
+                            None if valid is None else np.ascontiguousarray(valid), ref.source)  # fmt: skip
+    g = ref.gsd
+    e0, n0, e1, n1 = ref.extent()
+    out_w, out_h = math.ceil((e1 - e0) / g - 1e-9), math.ceil((n1 - n0) / g - 1e-9)
+    cap = limit("MLAUVV_MAX_REFERENCE_PIXELS")
+    if out_w * out_h > cap:
+        k = math.sqrt(out_w * out_h / cap)
+        g, out_w, out_h = g * k, max(1, int(out_w / k)), max(1, int(out_h / k))
+    new = (g, 0.0, 0.0, -g, e0 + g / 2, n1 - g / 2)
+    new_m = np.array([[g, 0.0, new[4]], [0.0, -g, new[5]], [0.0, 0.0, 1.0]])
+    m = (np.linalg.inv(ref.matrix) @ new_m)[:2]  # output pixel -> input pixel
+    flags = cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP
+    out = cv2.warpAffine(img, m, (out_w, out_h), flags=flags, borderValue=0)
+    src_valid = np.full((h, w), 255, np.uint8) if valid is None else valid.astype(np.uint8) * 255
+    mask = cv2.warpAffine(src_valid, m, (out_w, out_h),
+                          flags=cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP, borderValue=0) > 0  # fmt: skip
+    angle = math.degrees(math.atan2(d, a))  # of the image's x axis, counterclockwise from east
+    warnings.warn(
+        f"reference {ref.source or ''} is rotated (x axis {angle:.1f} deg from east, world-file "
+        f"terms B={b:g}, D={d:g}): resampled north-up to {out_w}x{out_h} at {g:g} m/px",
+        NorthUpWarning,
+        stacklevel=2,
+    )
+    return ReferenceMap(out, new, ref.crs, mask, ref.source)
+
+
 def scale_transform(t, sx: float, sy: float):
     """The transform of the same image resampled by ``sx``, ``sy`` full pixels per pixel.
 

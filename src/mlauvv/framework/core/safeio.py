@@ -18,6 +18,7 @@ Rules (issue #14):
 from __future__ import annotations
 
 import contextlib
+import errno
 import os
 import shutil
 import signal
@@ -37,6 +38,7 @@ __all__ = [
     "atomic_path",
     "check_outputs",
     "claim_outputs",
+    "disk_error",
     "graceful_interrupts",
     "interrupt_signal",
     "partial_path",
@@ -266,7 +268,7 @@ class AtomicOutput:
         self.tmp = self.target.with_name(f".{self.target.name}.{os.getpid()}.part")
         self._done = False
 
-    def _finish(self, dest: Path) -> Path:
+    def _finish(self, dest: Path, *, partial: bool = False) -> Path:
         if self._done:
             return dest
         self._done = True
@@ -276,6 +278,13 @@ class AtomicOutput:
                     os.fsync(fh.fileno())
                 os.replace(self.tmp, dest)
                 _fsync_dir(dest.parent)
+        except OSError as exc:  # the disk filled up at the last moment: the target stays
+            if not partial:  # an incomplete output is of no use; an interrupted one may be
+                self.tmp.unlink(missing_ok=True)
+            err = disk_error(exc, dest)
+            if err is exc:
+                raise
+            raise err from exc
         finally:
             _release(self.target)
         return dest
@@ -286,7 +295,7 @@ class AtomicOutput:
     def keep(self) -> Path:
         dest = partial_path(self.target) if self.target.exists() else self.target
         kept.append(dest)
-        return self._finish(dest)
+        return self._finish(dest, partial=True)
 
     def discard(self) -> None:
         if self._done:
@@ -296,6 +305,29 @@ class AtomicOutput:
             self.tmp.unlink(missing_ok=True)
         finally:
             _release(self.target)
+
+
+DISK_ERRNOS = frozenset(
+    getattr(errno, n) for n in ("ENOSPC", "EDQUOT", "EFBIG", "EROFS", "EIO") if hasattr(errno, n)
+)
+"""Errors of the disk rather than of the path: full, over quota, file too large, read-only, I/O."""
+
+
+def disk_error(exc: OSError, target: Path) -> OSError | DataError:
+    """``exc`` as a :class:`DataError` naming ``target`` when the disk refused the write.
+
+    A failed ``write`` names no file (``exc.filename`` is None), and the temporary file it was
+    writing is not what the user asked for; the message names the output and says that what was
+    there before is untouched. Other errors are returned as they are.
+    """
+    if exc.errno not in DISK_ERRNOS:
+        return exc
+    before = " (what was there is untouched)" if target.exists() else ""
+    return DataError(
+        f"cannot write {target}: {exc.strerror or os.strerror(exc.errno)}; nothing was written"
+        f"{before}",
+        path=target,
+    )
 
 
 def _fsync_dir(folder: Path) -> None:
@@ -321,6 +353,12 @@ def atomic_path(target: str | Path) -> Iterator[Path]:
     out = AtomicOutput(target)
     try:
         yield out.tmp
+    except OSError as exc:
+        out.discard()
+        err = disk_error(exc, out.target)
+        if err is exc:
+            raise
+        raise err from exc
     except BaseException:
         out.discard()
         raise

@@ -50,6 +50,9 @@ PLAUSIBLE: dict[str, tuple[float, float]] = {
 MAX_FRAME_SIDE_AT_REFERENCE_PX = 20_000
 """A frame warped to the reference's ground sampling distance may be at most this many pixels
 on a side (altitude / focal length / reference resolution out of proportion otherwise)."""
+PRINCIPAL_POINT_MAX_OFFSET = 0.2
+"""A manifest's principal point may be at most this fraction of the image side from its centre
+(real cameras: a few per cent); farther, the intrinsics are for another image size."""
 SWEEP_MAX = 10_000
 """Most values of q one ``sweep-q`` evaluates."""
 BYTES_PER_PARTICLE = 256

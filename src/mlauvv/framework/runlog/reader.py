@@ -263,7 +263,31 @@ def _assemble(p: Path, md: dict, start_md: dict, by_topic: dict[str, list[dict]]
         # The schemas let through only what these conversions read; this names a case they
         # missed instead of showing a traceback.
         raise RecordingError(f"{p}: a frame's messages do not fit together: {exc}", path=p) from exc
+    _check_order(run, seqs)
     return run
+
+
+def _check_order(run: RunData, seqs: list[int]) -> None:
+    """Refuse a log whose frames repeat or go back in time (edited or spliced, not damaged).
+
+    Damage removes frames; it does not make two sequence numbers name one frame, nor time run
+    backwards. Re-fusing such a log would silently drop or double measurements.
+    """
+    seen: dict[int, int] = {}
+    for i, (seq, frame) in enumerate(zip(seqs, run.frames, strict=True)):
+        if frame in seen:
+            raise RecordingError(
+                f"{run.path}: /frame seq {seq}: frame {frame} was already logged as seq "
+                f"{seen[frame]}",
+                path=run.path,
+            )
+        seen[frame] = seq
+        if i and not run.timestamps[i] > run.timestamps[i - 1]:
+            raise RecordingError(
+                f"{run.path}: /frame seq {seq}: timestamp {run.timestamps[i]:g} s does not come "
+                f"after seq {seqs[i - 1]}'s {run.timestamps[i - 1]:g} s",
+                path=run.path,
+            )
 
 
 def _start_value(p: Path, start_md: dict, key: str) -> np.ndarray | None:
