@@ -82,7 +82,7 @@ def edited_csvs(draw) -> bytes:
     lines = [ln.split(",") for ln in draw(st.sampled_from([GOOD_CSV, GOOD_LATLON])).splitlines()]
     if lines[0][2] == "latitude":
         for i, row in enumerate(lines[1:]):
-            row[2:4] = ["41.03", f"{-83.3 + 1e-4 * i}"]
+            row[2:3] = ["41.03", f"{-83.3 + 1e-4 * i}"]
     for _ in range(draw(st.integers(0, 3))):
         r, c = draw(st.integers(1, len(lines) - 1)), draw(st.integers(0, 4))
         lines[r][c] = draw(LATLON_CELLS).replace(",", " ")
