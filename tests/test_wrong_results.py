@@ -204,6 +204,22 @@ def test_a_reference_rotated_30_degrees_is_resampled_north_up_where_it_has_data(
     assert inside.sum() > 400 and np.abs(got - want).max() <= 2
 
 
+@pytest.mark.parametrize(
+    ("terms", "words"),
+    [
+        ((0.0, 0.5, -1e-06, 1e6), "stretched or sheared pixels"),  # found by the fuzz suite:
+        ((0.0, 1e-12, 1e6, 0.0), "stretched or sheared pixels"),  # a warp of 1e8 x 1 px crashed
+        ((0.5, 0.0, 0.4, -0.5), "stretched or sheared pixels"),
+    ],
+)
+def test_world_files_no_resampling_can_honour_are_refused_in_one_line(terms, words):
+    from mlauvv.framework.core.georef import north_up
+
+    ref = ReferenceMap(np.zeros((160, 200), np.uint8), (*terms, 5e5, 4.1e6), None, None, "r.png")
+    with pytest.raises(GeoreferenceError, match=rf"reference r.png: world file terms .*{words}"):
+        north_up(ref)
+
+
 def test_fly_exits_2_with_one_line_when_every_frame_faulted(tmp_path, capsys, monkeypatch):
     from mlauvv.framework.evaluation.pipeline import Pipeline
 

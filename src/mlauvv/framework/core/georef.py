@@ -266,6 +266,9 @@ class NorthUpWarning(UserWarning):
     """A rotated reference was resampled north-up (an interpolated copy, not the original)."""
 
 
+_WARP_MAX_SIDE = 32767  # OpenCV's warps take images below SHRT_MAX pixels a side
+
+
 def north_up(ref: ReferenceMap) -> ReferenceMap:
     """``ref`` with north up and east right: flipped (exact) or resampled (bilinear).
 
@@ -274,7 +277,8 @@ def north_up(ref: ReferenceMap) -> ReferenceMap:
     brought to north-up here once, at load, as GDAL's ``gdalwarp`` would: a flip when only the
     signs are off (no pixel changes value), else a resampling to a grid of the same ground
     size per pixel (``sqrt|AE - BD|``) covering the rotated image, no-data outside it. A
-    grid over ``MLAUVV_MAX_REFERENCE_PIXELS`` is made coarser.
+    grid over ``MLAUVV_MAX_REFERENCE_PIXELS`` is made coarser. Stretched or sheared pixels, and
+    rotated images too large for OpenCV's warp, are refused (:class:`GeoreferenceError`).
     """
     if ref.is_north_up:
         return ref
@@ -293,6 +297,15 @@ def north_up(ref: ReferenceMap) -> ReferenceMap:
             valid = None if valid is None else valid[::-1]
         return ReferenceMap(np.ascontiguousarray(img), (a, 0.0, 0.0, e, c, f), ref.crs,
                             None if valid is None else np.ascontiguousarray(valid), ref.source)  # fmt: skip
+    where = f"reference {ref.source or ''}: world file terms A={a:g} D={d:g} B={b:g} E={e:g}"
+    sx, sy = math.hypot(a, d), math.hypot(b, e)
+    if max(sx, sy) > 4 * min(sx, sy) or abs(a * b + d * e) > 0.1 * sx * sy:
+        # Pixels 4 times longer than wide, or sheared by more than ~6 deg, are no orthophoto.
+        raise GeoreferenceError(
+            f"{where}: stretched or sheared pixels ({sx:g} x {sy:g} map units); resample it "
+            "north-up first (gdalwarp)",
+            path=ref.source,
+        )
     g = ref.gsd
     e0, n0, e1, n1 = ref.extent()
     out_w, out_h = math.ceil((e1 - e0) / g - 1e-9), math.ceil((n1 - n0) / g - 1e-9)
@@ -300,6 +313,12 @@ def north_up(ref: ReferenceMap) -> ReferenceMap:
     if out_w * out_h > cap:
         k = math.sqrt(out_w * out_h / cap)
         g, out_w, out_h = g * k, max(1, int(out_w / k)), max(1, int(out_h / k))
+    if max(w, h, out_w, out_h) >= _WARP_MAX_SIDE:
+        raise GeoreferenceError(
+            f"{where}: rotated and {max(w, h, out_w, out_h)} px a side, more than "
+            f"{_WARP_MAX_SIDE - 1} (OpenCV's warp); resample it north-up first (gdalwarp)",
+            path=ref.source,
+        )
     new = (g, 0.0, 0.0, -g, e0 + g / 2, n1 - g / 2)
     new_m = np.array([[g, 0.0, new[4]], [0.0, -g, new[5]], [0.0, 0.0, 1.0]])
     m = (np.linalg.inv(ref.matrix) @ new_m)[:2]  # output pixel -> input pixel
