@@ -221,11 +221,15 @@ def test_world_files_no_resampling_can_honour_are_refused_in_one_line(terms, wor
 
 
 def test_fly_exits_2_with_one_line_when_every_frame_faulted(tmp_path, capsys, monkeypatch):
+    from mlauvv.framework.evaluation import localize
     from mlauvv.framework.evaluation.pipeline import Pipeline
 
-    def refuse(self, *a, **k):
+    def refuse(pipeline, frame, reference, prior=None, **kw):
         raise GeoreferenceError("reference mem: template matching needs a north-up reference")
 
+    # Whichever way the navigator asks for a fix, the matching faults (as it did on every frame
+    # of a rotated reference before references were brought north-up at load).
+    monkeypatch.setattr(localize, "locate", refuse)
     monkeypatch.setattr(Pipeline, "locate", refuse)
     out = tmp_path / "run.mcap"
     line = one_line(capsys, ["fly", "synthetic:1:small:3", "--out", str(out)])
