@@ -18,6 +18,7 @@ from mlauvv.framework.core import safeio
 from mlauvv.framework.core.registry import registries
 from mlauvv.framework.core.types import Flight
 from mlauvv.framework.core.validate import check_particles
+from mlauvv.framework.evaluation.localize import ROBUST_DEFAULT_PIPELINE
 from mlauvv.framework.navigation.fly import (
     FlyConfig,
     FlyResult,
@@ -32,7 +33,8 @@ from mlauvv.framework.navigation.navigator import (
     SelectorChooser,
 )
 
-DEFAULT_PIPELINE = "none+canny+ncc"
+# The appearance-robust pipeline: frames and references from other dates are the normal case.
+DEFAULT_PIPELINE = ROBUST_DEFAULT_PIPELINE
 
 
 def make_chooser(selector: str | None, table: Path | None = None) -> Any:
