@@ -1,6 +1,9 @@
 """Benchmark: the 8 statistics (``stats8``) per 288x360 frame, as a ratio to ``cv2.Canny``.
 
-Run: ``python bench/bench_features.py [--repeat N]``. Frames are a synthetic textured image
+Run: ``python bench/bench_features.py [--repeat N]``. Also times the per-frame selection budget
+of issue #12 (features + selection <= 2 ms at 288x360): ``stats8+lock`` image features, the
+context pre-match (:mod:`mlauvv.framework.evaluation.prematch`, on a synthetic flight frame and
+its reference) and a fitted ``regression-rf`` choice for one frame. Frames are a synthetic textured image
 (smooth field + edges + noise), so the numbers do not depend on any data folder. Both
 operations run in the same process on the same frame, interleaved, and the median of the
 repeats is reported, so the ratio is comparable across machines.
@@ -65,10 +68,48 @@ def main() -> None:
     for name, ts in per_op.items():
         ms = float(np.median(ts))
         print(f"{name:<24} {ms:9.3f} {ms / ref:8.2f}")
+    selection_budget(frame, ref, args.repeat)
     s8 = float(np.median(per_op["stats8"]))
     print(
         f"stats8 target: well under 2 ms per frame -> {'met' if s8 < 1.0 else 'NOT met'} ({s8:.3f} ms)"
     )
+
+
+def selection_budget(frame: np.ndarray, canny_ms: float, repeat: int) -> None:
+    """stats8+lock, the context pre-match and a regression-rf choice, per frame."""
+    from mlauvv.datasets.synthetic import render_flight
+    from mlauvv.framework.evaluation.prematch import PrematchFeatures
+    from mlauvv.selectors.costsensitive import RegressionRFSelector
+
+    fl = render_flight(seed=1)
+    fr = fl[0]
+    img = make_features("stats8+lock")
+    ctx = PrematchFeatures()
+    prior = np.asarray(fr.position, dtype=float) + 10.0
+    x_img = img.extract(frame)
+    x_ctx = ctx.extract_frame(fr, fl.reference, prior)
+    # A forest fitted on costs that depend on the features non-linearly (4 candidates, 600
+    # frames): tree depth like a real table's, without needing one here.
+    rng = np.random.default_rng(0)
+    d = x_img.size + x_ctx.size
+    X = rng.normal(size=(600, d))
+    costs = np.stack([X[:, 0] ** 2, np.abs(X[:, 1] - X[:, 2]), 1 + 0.3 * X[:, 3], X[:, 4] * X[:, 5]], 1)
+    names = ["a", "b", "c", "d"]
+    sel = RegressionRFSelector(tune=False).fit(
+        X, np.asarray(names)[costs.argmin(1)], costs=costs, candidates=names
+    )
+    x = np.concatenate([x_img, x_ctx])[None, :]
+    parts = {
+        "stats8+lock": lambda _f: img.extract(frame),
+        "prematch (context)": lambda _f: ctx.extract_frame(fr, fl.reference, prior),
+        "regression-rf choice": lambda _f: sel.predict(x),
+    }
+    ms = {k: _median_ms(fn, frame, max(1, repeat // 3)) for k, fn in parts.items()}
+    total = sum(ms.values())
+    for k, v in ms.items():
+        print(f"{k:<24} {v:9.3f} {v / canny_ms:8.2f}")
+    print(f"features + selection: {total:.3f} ms a frame = {total / canny_ms:.1f} x Canny "
+          f"-> {'met' if total <= 2.0 else 'NOT met'} (<= 2 ms)")  # fmt: skip
 
 
 if __name__ == "__main__":

@@ -1,0 +1,122 @@
+"""Context features: cues that need the frame record, the reference and the prior, not only pixels.
+
+Image features (space ``features``: ``extract(gray) -> (d,)``) cannot tell whether a cheap
+matcher will lock on *here*: that depends on the map under the prior. :class:`PrematchFeatures`
+is the other kind, a *context* extractor with the contract
+
+    ``extract_frame(frame, reference, prior, *, window_m) -> (d,) float64`` (always finite)
+
+and ``feature_names``. It lives in the evaluation layer (it warps the frame like
+:func:`~mlauvv.framework.evaluation.localize.locate`), is computed where the performance
+mapping is (the frame, its prior and the search window are known there) and is concatenated
+after the image features (``stats8+lock`` columns, then these). It is not registered in the
+``features`` space on purpose: a plugin of that space must work from the image alone.
+
+Features (names prefixed ``ctx_``):
+
+* ``ctx_psr``: peak-to-sidelobe ratio of a coarse gray NCC of the north-up frame against the
+  reference window around the prior, both downsampled by ``factor`` (default 8: a 400 px
+  window becomes 50 px, one ``matchTemplate`` of a few thousand positions) -- a cheap pre-match;
+  a clear peak means the cheap chain will probably lock on;
+* ``ctx_peak``: the coarse correlation peak (-1..1);
+* ``ctx_peak_ratio``: the second peak outside the main peak's neighbourhood over the peak
+  (near 1: repetitive or ambiguous map);
+* ``ctx_gsd_m``: the frame's GSD from its altitude prior (metres a pixel);
+* ``ctx_footprint``: the north-up frame's footprint side over the search window's side (a
+  footprint that fills the window leaves the match little room).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, ClassVar
+
+import cv2
+import numpy as np
+
+from mlauvv.errors import ConfigError
+from mlauvv.framework.core.types import Frame, ReferenceMap
+from mlauvv.framework.evaluation.localize import DEFAULT_WINDOW_M, search_window
+from mlauvv.framework.core.geometry import warp_north_up
+from mlauvv.framework.evaluation.warping import frame_priors
+
+_NEUTRAL = (0.0, 0.0, 1.0)  # no usable pre-match: no peak, fully ambiguous
+
+
+class PrematchFeatures:
+    """Coarse pre-match confidence and footprint cues of a frame (see the module docstring)."""
+
+    feature_names: ClassVar[list[str]] = [
+        "ctx_psr",
+        "ctx_peak",
+        "ctx_peak_ratio",
+        "ctx_gsd_m",
+        "ctx_footprint",
+    ]
+
+    def __init__(self, *, factor: int = 8, exclude: int = 2) -> None:
+        self.factor = factor
+        self.exclude = exclude
+
+    def _check(self) -> None:
+        if not (isinstance(self.factor, int) and self.factor >= 1):
+            raise ConfigError(f"prematch factor must be an integer >= 1, got {self.factor!r}")
+        if not (isinstance(self.exclude, int) and self.exclude >= 0):
+            raise ConfigError(f"prematch exclude must be an integer >= 0, got {self.exclude!r}")
+
+    def extract_frame(
+        self,
+        frame: Frame,
+        reference: ReferenceMap,
+        prior: Any,
+        *,
+        window_m: float = DEFAULT_WINDOW_M,
+    ) -> np.ndarray:
+        """``(5,)`` float64 context features of ``frame`` at ``prior`` on ``reference``."""
+        self._check()
+        heading, gsd = frame_priors(frame.record)
+        x0, y0, x1, y1, side = search_window(reference, prior, window_m)
+        coarse = reference.gsd * self.factor
+        # Area-downsample the frame close to the coarse GSD first, then warp: the warp's own
+        # anti-alias blur at a large scale step would cost ~15 ms a frame; this costs ~0.2 ms.
+        gray = frame.gray
+        k = max(1, int(coarse / gsd))
+        small = cv2.resize(gray, (max(2, gray.shape[1] // k), max(2, gray.shape[0] // k)),
+                           interpolation=cv2.INTER_AREA)  # fmt: skip
+        eff = gsd * gray.shape[1] / small.shape[1]
+        tmpl, valid = warp_north_up(small, heading, eff, coarse)
+        footprint = max(tmpl.shape) * self.factor / max(side, 1)
+        psr, peak, ratio = self._prematch(tmpl, valid, reference.gray[y0:y1, x0:x1])
+        return np.array([psr, peak, ratio, gsd, footprint], dtype=np.float64)
+
+    def _prematch(
+        self, tmpl: np.ndarray, valid: np.ndarray, window: np.ndarray
+    ) -> tuple[float, float, float]:
+        f = self.factor
+        win = cv2.resize(window, (max(1, window.shape[1] // f), max(1, window.shape[0] // f)),
+                         interpolation=cv2.INTER_AREA)  # fmt: skip
+        th, tw = tmpl.shape
+        if th < 2 or tw < 2 or win.shape[0] < th + 2 or win.shape[1] < tw + 2:
+            return _NEUTRAL  # footprint (nearly) as large as the window: nothing to slide
+        t = tmpl.astype(np.float32)
+        if float(t[valid].std()) < 1e-6 or float(win.std()) < 1e-6:
+            return _NEUTRAL
+        # Pixels outside the warped footprint get the footprint's mean so they add no structure.
+        t[~valid] = float(t[valid].mean())
+        res = np.nan_to_num(cv2.matchTemplate(win.astype(np.float32), t, cv2.TM_CCOEFF_NORMED))
+        _, peak, _, (px, py) = cv2.minMaxLoc(res)
+        e = self.exclude
+        mask = np.ones(res.shape, dtype=bool)
+        mask[max(0, py - e) : py + e + 1, max(0, px - e) : px + e + 1] = False
+        side = res[mask]
+        if side.size < 2:
+            return _NEUTRAL
+        sd = float(side.std())
+        psr = (peak - float(side.mean())) / sd if sd > 1e-9 else 0.0
+        second = float(side.max())
+        ratio = second / peak if peak > 1e-6 else 1.0
+        return (
+            float(min(max(psr, 0.0), 100.0)),
+            float(peak),
+            float(min(max(ratio, -1.0), 1.0)) if math.isfinite(ratio) else 1.0,
+        )
