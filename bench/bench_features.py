@@ -93,7 +93,9 @@ def selection_budget(frame: np.ndarray, canny_ms: float, repeat: int) -> None:
     rng = np.random.default_rng(0)
     d = x_img.size + x_ctx.size
     X = rng.normal(size=(600, d))
-    costs = np.stack([X[:, 0] ** 2, np.abs(X[:, 1] - X[:, 2]), 1 + 0.3 * X[:, 3], X[:, 4] * X[:, 5]], 1)
+    costs = np.stack(
+        [X[:, 0] ** 2, np.abs(X[:, 1] - X[:, 2]), 1 + 0.3 * X[:, 3], X[:, 4] * X[:, 5]], 1
+    )
     names = ["a", "b", "c", "d"]
     sel = RegressionRFSelector(tune=False).fit(
         X, np.asarray(names)[costs.argmin(1)], costs=costs, candidates=names

@@ -35,9 +35,9 @@ import cv2
 import numpy as np
 
 from mlauvv.errors import ConfigError
+from mlauvv.framework.core.geometry import warp_north_up
 from mlauvv.framework.core.types import Frame, ReferenceMap
 from mlauvv.framework.evaluation.localize import DEFAULT_WINDOW_M, search_window
-from mlauvv.framework.core.geometry import warp_north_up
 from mlauvv.framework.evaluation.warping import frame_priors
 
 _NEUTRAL = (0.0, 0.0, 1.0)  # no usable pre-match: no peak, fully ambiguous
@@ -86,7 +86,12 @@ class PrematchFeatures:
         eff = gsd * gray.shape[1] / small.shape[1]
         tmpl, valid = warp_north_up(small, heading, eff, coarse)
         footprint = max(tmpl.shape) * self.factor / max(side, 1)
-        psr, peak, ratio = self._prematch(tmpl, valid, reference.gray[y0:y1, x0:x1])
+        if float(small.std()) < 1.0:  # under one gray level of structure: nothing to match
+            psr, peak, ratio = _NEUTRAL
+        else:
+            # The warp blends the border with the fill value: keep only the footprint's inside.
+            valid = cv2.erode(valid.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
+            psr, peak, ratio = self._prematch(tmpl, valid, reference.gray[y0:y1, x0:x1])
         return np.array([psr, peak, ratio, gsd, footprint], dtype=np.float64)
 
     def _prematch(
@@ -99,7 +104,7 @@ class PrematchFeatures:
         if th < 2 or tw < 2 or win.shape[0] < th + 2 or win.shape[1] < tw + 2:
             return _NEUTRAL  # footprint (nearly) as large as the window: nothing to slide
         t = tmpl.astype(np.float32)
-        if float(t[valid].std()) < 1e-6 or float(win.std()) < 1e-6:
+        if not valid.any() or float(t[valid].std()) < 1e-6 or float(win.std()) < 1e-6:
             return _NEUTRAL
         # Pixels outside the warped footprint get the footprint's mean so they add no structure.
         t[~valid] = float(t[valid].mean())
