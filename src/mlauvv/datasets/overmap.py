@@ -136,11 +136,11 @@ class OvermapConfig:
     def effects(self) -> CameraEffects:
         return CameraEffects(
             self.noise_std,
-            tuple(self.blur_sigma),
+            (float(self.blur_sigma[0]), float(self.blur_sigma[1])),
             self.vignetting,
             False,  # an orthophoto holds its own detail; no procedural texture is added
             self.color,
-            tuple(self.motion_blur_px),
+            (float(self.motion_blur_px[0]), float(self.motion_blur_px[1])),
         )
 
     @property

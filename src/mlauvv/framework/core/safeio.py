@@ -320,7 +320,7 @@ def disk_error(exc: OSError, target: Path) -> OSError | DataError:
     writing is not what the user asked for; the message names the output and says that what was
     there before is untouched. Other errors are returned as they are.
     """
-    if exc.errno not in DISK_ERRNOS:
+    if exc.errno is None or exc.errno not in DISK_ERRNOS:
         return exc
     before = " (what was there is untouched)" if target.exists() else ""
     return DataError(
