@@ -149,3 +149,15 @@ def test_sweep_q_refuses_bad_input(capsys, run_file, tmp_path):
             w.write_step(i, None, dataclasses.replace(s, truth=None), start=steps[0].truth)
     code, _, err = cli(capsys, "sweep-q", blind, "--n", 3)
     assert code == 2 and "no ground truth" in err
+
+
+def test_sweep_q_keeps_an_existing_plot_without_force(capsys, run_file, tmp_path):
+    path, _ = run_file
+    png = tmp_path / "old.png"
+    png.write_bytes(b"keep me")
+    code, _, err = cli(capsys, "sweep-q", path, "--n", 3, "--plot", png)
+    assert code == 2 and "--force" in err and str(png) in err
+    assert png.read_bytes() == b"keep me"
+    code, _, err = cli(capsys, "sweep-q", path, "--n", 3, "--plot", png, "--force")
+    assert code == 0, err
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

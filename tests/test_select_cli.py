@@ -189,3 +189,16 @@ def test_incomplete_and_empty_tables(tables, tmp_path, capsys):
     df.iloc[:0].to_csv(empty, index=False)
     rc, _, err = _run(["select-eval", "--table", empty], capsys)
     assert rc == 2 and "empty" in err
+
+
+def test_select_eval_keeps_an_existing_json_without_force(tables, tmp_path, capsys):
+    table, _ = tables
+    js = tmp_path / "old.json"
+    js.write_text("keep me")
+    args = ["select-eval", "--table", table, "--selectors", "mlp", "--splits", "0.5", "--json", js]
+    rc, _, err = _run(args, capsys)
+    assert rc == 2 and "--force" in err and str(js) in err
+    assert js.read_text() == "keep me"
+    rc, _, err = _run([*args, "--force"], capsys)
+    assert rc == 0, err
+    assert json.loads(js.read_text())["splits"] == [0.5]

@@ -205,6 +205,7 @@ def sweep_q(
         None, "--gate-chi2", help="re-gate the fixes at this chi2 (0: no gate; default: logged)"
     ),
     as_json: bool = typer.Option(False, "--json", help="One JSON document (docs/cli-json.md)."),
+    force: bool = typer.Option(False, "--force", help="Replace an existing --plot."),
 ) -> None:
     """Sweep NExt-PF's q over (0, 3) on the logged measurements; print q* and plot the curve."""
     if particles is not None:
@@ -213,7 +214,7 @@ def sweep_q(
         check_plot_path(plot)
         from mlauvv.framework.core.safeio import check_outputs
 
-        check_outputs({"--plot": plot}, inputs=[run_path], force=True)
+        check_outputs({"--plot": plot}, inputs=[run_path], force=force)
     qs = sweep_values(n)
     run = _read(run_path)
     gate = _gate(run, gate_chi2)

@@ -289,6 +289,7 @@ def select_eval_command(
     invalid_error: float | None = INVALID_OPT,
     drop_incomplete: bool = DROP_OPT,
     json_out: Path | None = typer.Option(None, "--json", help="Also write the report as JSON."),
+    force: bool = typer.Option(False, "--force", help="Replace an existing --json."),
 ) -> None:
     """The paper's Tables 2 and 3 for a table; PAR10/closed gap over folds for --aslib/--flights."""
     from mlauvv.cli.select_scenario import aslib_eval, flights_eval
@@ -296,6 +297,10 @@ def select_eval_command(
 
     if sum(x is not None for x in (table, aslib, flights)) != 1:
         raise ConfigError("select-eval: give exactly one of --table, --aslib, --flights")
+    flight_tables = [Path(p.strip()) for p in (flights or "").split(",") if p.strip()]
+    ins = [table, features_table, val_table, val_features_table, *flight_tables]
+    ins += [*_flight_inputs(flight), *_flight_inputs(val_flight)]
+    safeio.check_outputs({"--json": json_out}, inputs=ins, force=force)  # before any work
     if aslib is not None:
         return aslib_eval(aslib, selectors, json_out)
     kw = dict(
@@ -371,7 +376,6 @@ def select_eval_command(
             "results": [r.__dict__ for r in rep.results],
             "class_maps": {str(k): v for k, v in rep.class_maps.items()},
         }  # fmt: skip
-        safeio.check_outputs({"--json": json_out}, inputs=[table], force=True)
         with safeio.atomic_path(json_out) as tmp:
             tmp.write_text(json.dumps(doc, indent=1, allow_nan=True), encoding="utf-8")
 

@@ -66,7 +66,10 @@ def run_scenario_eval(scen, selectors: list[str], json_out: Path | None, params=
                     f"{s.cost / min(rep.fixed.values()):.3f}"
                 )
     if json_out is not None:
-        Path(json_out).write_text(json.dumps(rep.to_dict(), indent=1), encoding="utf-8")
+        from mlauvv.framework.core import safeio
+
+        with safeio.atomic_path(Path(json_out)) as tmp:
+            tmp.write_text(json.dumps(rep.to_dict(), indent=1), encoding="utf-8")
 
 
 def aslib_eval(folder: Path, selectors: str | None, json_out: Path | None) -> None:
