@@ -32,7 +32,6 @@ def _flight_inputs(flight: str | None) -> list[Path]:
     return flight_files(parse_flight_source(flight).open())
 
 
-TABLE_OPT = typer.Option(..., "--table", help="Performance table CSV (from 'mlauvv evaluate').")
 FEAT_TABLE_OPT = typer.Option(
     None, "--features-table", help="Feature table CSV for the table's frames."
 )
@@ -141,7 +140,11 @@ def features_command(
 
 @app.command("train")
 def train_command(
-    table: Path = TABLE_OPT,
+    table: list[Path] = typer.Option(
+        ...,
+        "--table",
+        help="Performance table CSV; several flights: T1.csv,T2.csv or a repeated --table.",
+    ),
     out: Path = typer.Option(..., "--out", help="Model file (JSON) to write."),
     selector: str = typer.Option(
         "mlp", "--selector", help="Registered selector: mlp, bayes-net, ..."
@@ -164,18 +167,35 @@ def train_command(
     ),
     force: bool = FORCE_OPT,
 ) -> None:
-    """Train a selector on part of a table, validate it on the held-out frames, save it."""
+    """Train a selector on part of a table, validate it on the held-out frames, save it.
+
+    Several tables (one per flight, features beside each): validation holds out ``--val`` of
+    the flights whole, training takes every frame of the others (``--split`` is not used), and
+    ``--cv`` folds are by flight too.
+    """
+    tables = [Path(p.strip()) for t in table for p in str(t).split(",") if p.strip()]
+    if len(tables) > 1 and (features_table is not None or flight is not None):
+        raise ConfigError(
+            "train: with several --table, features come from each table's <table>.features.csv"
+            " (--features-table and --flight name one flight)"
+        )
     safeio.check_outputs(
-        {"--out": out}, inputs=[table, features_table, *_flight_inputs(flight)], force=force
+        {"--out": out}, inputs=[*tables, features_table, *_flight_inputs(flight)], force=force
     )
     from mlauvv.selectors import evaluation as ev
+    from mlauvv.selectors.multiflight import concat_flights, split_flights
     from mlauvv.selectors.persistence import SelectorModel, save_model
     from mlauvv.selectors.targets import make_targets, split_frames
 
-    data = load_data(
-        table, features_table=features_table, flight=flight, spec=spec, criteria=criteria,
-        invalid_error=invalid_error, drop_incomplete=drop_incomplete,
-    )  # fmt: skip
+    kw = dict(
+        spec=spec, criteria=criteria, invalid_error=invalid_error, drop_incomplete=drop_incomplete
+    )
+    groups = None
+    if len(tables) == 1:
+        data = load_data(tables[0], features_table=features_table, flight=flight, **kw)
+    else:
+        datas = [load_data(t, features_table=None, flight=None, **kw) for t in tables]
+        data, groups = concat_flights(datas, [str(t) for t in tables])
     if getattr(_factory(selector), "needs_costs_to_predict", False):
         raise ConfigError(
             f"selector {selector!r} reads the performance table at predict time and cannot be "
@@ -184,7 +204,11 @@ def train_command(
     params = _parse_params(param)
     if "random_state" not in params and "random_state" in _param_names(selector):
         params["random_state"] = seed
-    tr, va = split_frames(data.labels, train=split, val=val, rng=np.random.default_rng(seed))
+    rng = np.random.default_rng(seed)
+    if groups is None:
+        tr, va = split_frames(data.labels, train=split, val=val, rng=rng)
+    else:
+        tr, va = split_flights(groups, val=val, rng=rng)
     train, vdata = data.subset(tr), data.subset(va)
     y_tr, cmap = make_targets(train, target)
     sel = ev.fit_selector(selector, train, y_tr, params=params)
@@ -193,9 +217,12 @@ def train_command(
     sbs = ev.single_best(train)
     sbs_cost = ev.accumulated_cost(vdata, np.full(len(vdata), sbs))
     vbs_cost = float(vdata.cost.min(axis=1).sum())
-    t = Table(
-        title=f"{selector} ({target} targets, split {split:g}, seed {seed})", title_justify="left"
+    how = (
+        f"split {split:g}"
+        if groups is None
+        else f"{len(set(groups[va].tolist()))} held-out flight(s)"
     )
+    t = Table(title=f"{selector} ({target} targets, {how}, seed {seed})", title_justify="left")
     for c in (
         "frames train/val",
         "hit ratio",
@@ -216,7 +243,8 @@ def train_command(
     )
     console.print(t)
     if cv:
-        scores = _cv_hits(selector, train, y_tr, cv, seed, params)
+        g_tr = None if groups is None else groups[tr]
+        scores = _cv_hits(selector, train, y_tr, cv, seed, params, groups=g_tr)
         console.print(
             f"{cv}-fold CV hit ratio on the training part: {100 * np.mean(scores):.1f} % +- {100 * np.std(scores):.1f}"
         )
@@ -241,19 +269,27 @@ def _param_names(selector: str) -> list[str]:
     return list(factory._get_param_names()) if hasattr(factory, "_get_param_names") else []
 
 
-def _cv_hits(selector, train, y, k, seed, params) -> list[float]:
-    from sklearn.model_selection import KFold, StratifiedKFold
+def _cv_hits(selector, train, y, k, seed, params, *, groups=None) -> list[float]:
+    from sklearn.model_selection import GroupKFold, KFold, StratifiedKFold
 
     from mlauvv.selectors import evaluation as ev
 
-    _, counts = np.unique(y, return_counts=True)
-    if k < 2 or k > len(train):
-        raise ConfigError(f"--cv {k}: need 2 <= K <= {len(train)} training frames")
-    splitter = (StratifiedKFold if counts.min() >= k else KFold)(
-        n_splits=k, shuffle=True, random_state=seed
-    )
+    if groups is not None:
+        # A flight's frames stay in one fold (its neighbours would leak into training).
+        n_flights = len(set(groups.tolist()))
+        if k < 2 or k > n_flights:
+            raise ConfigError(f"--cv {k}: need 2 <= K <= {n_flights} training flights")
+        folds = GroupKFold(n_splits=k).split(np.zeros(len(y)), y, groups)
+    else:
+        _, counts = np.unique(y, return_counts=True)
+        if k < 2 or k > len(train):
+            raise ConfigError(f"--cv {k}: need 2 <= K <= {len(train)} training frames")
+        splitter = (StratifiedKFold if counts.min() >= k else KFold)(
+            n_splits=k, shuffle=True, random_state=seed
+        )
+        folds = splitter.split(np.zeros(len(y)), y)
     hits = []
-    for a, b in splitter.split(np.zeros(len(y)), y):
+    for a, b in folds:
         sel = ev.fit_selector(selector, train.subset(a), y[a], params=params)
         hits.append(ev.hit_ratio(ev.predict_selector(sel, train.subset(b)), y[b]))
     return hits
