@@ -103,3 +103,19 @@ def test_split_by_flight_never_splits_a_flight():
         tr, va = split_flights(groups, val=0.3, rng=np.random.default_rng(seed))
         assert not set(groups[tr]) & set(groups[va])
         assert len(set(groups[va])) == 1 and len(tr) + len(va) == len(groups)
+
+
+def test_cv_folds_are_flights(flight_tables, tmp_path, capsys):
+    t1, t2 = flight_tables
+    t3 = tmp_path / "seed4.csv"
+    src = "synthetic:4:small:8"
+    assert main(["evaluate", src, "-p", CANDIDATES, "--workers", "1", "--out", str(t3)]) == 0
+    feats = tmp_path / "seed4.features.csv"
+    assert main(["features", src, "--features", SPEC, "--out", str(feats)]) == 0
+    base = ["train", "--table", f"{t1},{t2},{t3}", "--features", SPEC, "--target", "frame",
+            "--param", "max_iter=200", "--val", "0.3"]  # fmt: skip
+    rc, text, err = _run([*base, "--cv", 2, "--out", tmp_path / "m.json"], capsys)
+    assert rc == 0, err
+    assert "2-fold CV hit ratio" in text and "16/8" in text  # two flights trained, one held out
+    rc, _, err = _run([*base, "--cv", 3, "--out", tmp_path / "m3.json"], capsys)
+    assert rc == 2 and "need 2 <= K <= 2 training flights" in err
