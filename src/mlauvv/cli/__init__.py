@@ -70,6 +70,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "mlauvv.cli.flight_render_cmd",
     "mlauvv.cli.evaluate_cmd",
     "mlauvv.cli.select_cmd",
+    "mlauvv.cli.train_cmd",
     "mlauvv.cli.land_cmd",
     "mlauvv.cli.replay_cmd",
     "mlauvv.cli.fly_cmd",
