@@ -118,6 +118,17 @@ def test_bad_description(tmp_path):
         read_scenario(write_tiny(tmp_path / "c", description=bad))
 
 
+def test_oversized_or_deeply_nested_files_are_refused_before_parsing(tmp_path, monkeypatch):
+    folder = write_tiny(tmp_path / "a")
+    monkeypatch.setenv("MLAUVV_MAX_TEXT_BYTES", "64")
+    with pytest.raises(DataError, match=r"description\.txt: \d+ bytes is over the 64-byte limit"):
+        read_scenario(folder)
+    monkeypatch.delenv("MLAUVV_MAX_TEXT_BYTES")
+    deep = "a: " + "[" * 5000 + "]" * 5000 + "\n"
+    with pytest.raises(DataError, match=r"description\.txt.*(nested too deeply|not valid YAML)"):
+        read_scenario(write_tiny(tmp_path / "b", description=deep))
+
+
 def test_missing_run_and_bad_fold(tmp_path):
     runs = RUNS_HEAD + "\n".join(RUNS[:-1]) + "\n"
     with pytest.raises(DataError, match=r"no run of algorithm 'B' on instance 'i4'"):

@@ -16,6 +16,7 @@ import arff
 import yaml  # type: ignore[import-untyped]
 
 from mlauvv.errors import DataError
+from mlauvv.framework.core.validate import limit
 
 
 @dataclass
@@ -104,14 +105,26 @@ def _data_start(text_lines: list[str]) -> int:
     return len(text_lines)
 
 
-def read_arff_table(path: Path) -> ArffTable:
-    """Parse ``path`` with liac-arff; a refusal names the file, line and column."""
+def _read_text(path: Path) -> str:
+    """A scenario file's text, refused before reading when it is missing or over the size limit."""
     if not path.is_file():
         raise DataError(f"{path}: no such file (an ASlib scenario needs it)", path=path)
+    size, cap = path.stat().st_size, limit("MLAUVV_MAX_TEXT_BYTES")
+    if size > cap:
+        raise DataError(
+            f"{path}: {size} bytes is over the {cap}-byte limit for a text file "
+            "(MLAUVV_MAX_TEXT_BYTES)",
+            path=path,
+        )
     try:
-        text = path.read_text(encoding="utf-8")
+        return path.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
         raise DataError(f"{path}: cannot read: {exc}", path=path) from exc
+
+
+def read_arff_table(path: Path) -> ArffTable:
+    """Parse ``path`` with liac-arff; a refusal names the file, line and column."""
+    text = _read_text(path)
     text_lines = text.replace("\r", "").split("\n")
     try:
         doc = arff.load(text_lines)  # a list, not a str: liac-arff then keeps line numbers
@@ -146,16 +159,17 @@ def number(table: ArffTable, row: int, col: int, *, allow_missing: bool = True) 
 
 def read_description(path: Path) -> dict[str, Any]:
     """``description.txt`` as a mapping (PyYAML ``safe_load``: plain data, no objects)."""
-    if not path.is_file():
-        raise DataError(f"{path}: no such file (an ASlib scenario needs it)", path=path)
+    text = _read_text(path)
     try:
-        doc = yaml.safe_load(path.read_text(encoding="utf-8"))
+        doc = yaml.safe_load(text)
     except yaml.MarkedYAMLError as exc:
         mark = exc.problem_mark
         where = f", line {mark.line + 1}, column {mark.column + 1}" if mark else ""
         raise DataError(f"{path.name}{where}: not valid YAML: {exc.problem} ({path})") from exc
-    except (yaml.YAMLError, OSError, UnicodeDecodeError) as exc:
+    except yaml.YAMLError as exc:
         raise DataError(f"{path}: not valid YAML: {exc}", path=path) from exc
+    except RecursionError:
+        raise DataError(f"{path}: not valid YAML: nested too deeply", path=path) from None
     if not isinstance(doc, dict):
         raise DataError(f"{path.name}: expected a YAML mapping at the top ({path})", path=path)
     return doc
