@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from mlauvv.errors import DataError
-from mlauvv.framework.core.validate import PLAUSIBLE, json_depth, limit
+from mlauvv.framework.core.validate import PLAUSIBLE, check_file_size, json_depth, limit
 
 MANIFEST_NAME = "flight.toml"
 FORMAT = "mlauvv-flight"
@@ -215,10 +215,8 @@ MAX_MANIFEST_BYTES = 16 * 2**20  # a manifest lists at most a few hundred thousa
 
 def _load_toml(p: Path) -> dict:
     """The TOML document ``p``, with size and nesting limits checked before parsing."""
+    check_file_size(p, f"manifest {p}", max_bytes=MAX_MANIFEST_BYTES, error=DataError)
     try:
-        size = p.stat().st_size
-        if size > MAX_MANIFEST_BYTES:
-            raise DataError(f"manifest {p} is {size} bytes, more than {MAX_MANIFEST_BYTES}", path=p)
         text = p.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
         raise DataError(f"manifest {p} is not readable UTF-8 text: {exc}", path=p) from exc

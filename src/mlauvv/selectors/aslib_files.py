@@ -16,7 +16,7 @@ import arff
 import yaml  # type: ignore[import-untyped]
 
 from mlauvv.errors import DataError
-from mlauvv.framework.core.validate import limit
+from mlauvv.framework.core.validate import check_file_size
 
 
 @dataclass
@@ -109,13 +109,7 @@ def _read_text(path: Path) -> str:
     """A scenario file's text, refused before reading when it is missing or over the size limit."""
     if not path.is_file():
         raise DataError(f"{path}: no such file (an ASlib scenario needs it)", path=path)
-    size, cap = path.stat().st_size, limit("MLAUVV_MAX_TEXT_BYTES")
-    if size > cap:
-        raise DataError(
-            f"{path}: {size} bytes is over the {cap}-byte limit for a text file "
-            "(MLAUVV_MAX_TEXT_BYTES)",
-            path=path,
-        )
+    check_file_size(path, str(path), error=DataError)
     try:
         return path.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:

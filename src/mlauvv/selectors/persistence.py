@@ -30,7 +30,7 @@ import numpy as np
 from mlauvv.errors import MlauvvError, ModelFileError, PluginError
 from mlauvv.framework.core.registry import Registries, registries
 from mlauvv.framework.core.safeio import atomic_path
-from mlauvv.framework.core.validate import json_depth, limit
+from mlauvv.framework.core.validate import check_file_size, json_depth, limit
 from mlauvv.framework.evaluation.pipeline import PipelineSpec
 
 FORMAT = "mlauvv-selector"
@@ -134,12 +134,7 @@ def load_model(
     """
     path = Path(path)
     where = f"model file {path}"
-    try:
-        size = path.stat().st_size
-    except OSError as exc:
-        raise ModelFileError(f"{where}: cannot read: {exc.strerror or exc}", path=path) from exc
-    if size > MAX_BYTES:
-        raise ModelFileError(f"{where}: {size} bytes is too large for a selector model", path=path)
+    check_file_size(path, where, max_bytes=MAX_BYTES, error=ModelFileError)
     raw = path.read_bytes()
     depth = json_depth(raw)
     if depth > limit("MLAUVV_MAX_DEPTH"):  # before parsing: json would recurse that deep

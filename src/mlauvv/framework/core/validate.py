@@ -26,6 +26,7 @@ import json
 import math
 import os
 import re
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -139,6 +140,21 @@ def loads_json(
         ) from None
     except (ValueError, RecursionError) as exc:
         raise error(f"{where}: {exc}") from None
+
+
+def check_file_size(
+    path: Path, where: str, *, max_bytes: int | None = None, error: type[MlauvvError]
+) -> int:
+    """``path``'s size in bytes, refused (``error`` naming ``where``) before anything reads it
+    when over ``max_bytes`` (default: the ``MLAUVV_MAX_TEXT_BYTES`` limit)."""
+    cap = limit("MLAUVV_MAX_TEXT_BYTES") if max_bytes is None else max_bytes
+    try:
+        size = path.stat().st_size
+    except OSError as exc:
+        raise error(f"{where}: cannot read: {exc.strerror or exc}") from exc
+    if size > cap:
+        raise error(f"{where}: {size} bytes is over the {cap}-byte limit for this file")
+    return size
 
 
 _validators: dict[int, Any] = {}

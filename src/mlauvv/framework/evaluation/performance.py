@@ -33,6 +33,7 @@ from typing import Any
 import numpy as np
 
 from mlauvv.errors import DataError
+from mlauvv.framework.core.validate import check_file_size
 
 COLUMNS: tuple[str, ...] = (
     "frame",
@@ -236,6 +237,7 @@ class PerformanceTable:
         path = Path(path)
         if not path.is_file():
             raise DataError(f"performance table {path}: no such file", path=path)
+        check_file_size(path, f"performance table {path}", error=DataError)
         try:
             with path.open(newline="", encoding="utf-8") as fh:
                 reader = csv.reader(fh)
