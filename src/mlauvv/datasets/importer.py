@@ -229,6 +229,17 @@ def import_flight(
             zip(frame_paths, rows, times, positions, alt, headings, strict=True)
         )
     ]
+    flight = write_checked_manifest(manifest, doc, poses_out, table, warn)
+    notes["heading_source"] = heading_source or "none"
+    notes["altitude_source"] = alt_source
+    return ImportResult(manifest, poses_out, flight, notes, said)
+
+
+def write_checked_manifest(
+    manifest: Path, doc: dict, poses_out: Path, table: list, warn: Callable[[str], None]
+) -> Flight:
+    """Write the manifest and its poses, then load them back as a user would; a flight that
+    does not load leaves neither file behind. The loader's warnings go through ``warn``."""
     try:
         manifest.parent.mkdir(parents=True, exist_ok=True)
         write_poses_csv(poses_out, table)
@@ -250,9 +261,7 @@ def import_flight(
         manifest.unlink(missing_ok=True)
         poses_out.unlink(missing_ok=True)
         raise
-    notes["heading_source"] = heading_source or "none"
-    notes["altitude_source"] = alt_source
-    return ImportResult(manifest, poses_out, flight, notes, said)
+    return flight
 
 
 def _manifest_path(root: Path, out: str | Path | None) -> Path:

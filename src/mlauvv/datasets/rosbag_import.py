@@ -21,10 +21,8 @@ from pathlib import Path
 import numpy as np
 
 from mlauvv.datasets import rosbag as rb
-from mlauvv.datasets import tomlw
 from mlauvv.datasets.manifest import FORMAT, MANIFEST_NAME, VERSION
-from mlauvv.datasets.poses import write_poses_csv
-from mlauvv.errors import DataError, InputError, MlauvvError
+from mlauvv.errors import DataError, InputError
 from mlauvv.framework.core.types import CameraIntrinsics, ReferenceMap
 
 MAX_GAP_S = 1.0
@@ -53,7 +51,11 @@ def import_bag(
     altitude is above the ellipsoid, not the ground. The camera comes from the CameraInfo topic,
     else ``focal_mm`` + ``sensor_mm``. Returns an :class:`~.importer.ImportResult`.
     """
-    from mlauvv.datasets.importer import FlightImportWarning, ImportResult
+    from mlauvv.datasets.importer import (
+        FlightImportWarning,
+        ImportResult,
+        write_checked_manifest,
+    )
 
     src = Path(bag).expanduser()
     if not src.exists():
@@ -173,26 +175,7 @@ def import_bag(
         }
         for i, (t, (e, nn), a, hd) in enumerate(zip(s.frame_log_ns, pos, alt, heading, strict=True))
     ]
-    try:
-        manifest.parent.mkdir(parents=True, exist_ok=True)
-        write_poses_csv(poses_out, rows)
-        manifest.write_text(tomlw.dumps(doc), encoding="utf-8")
-    except OSError as exc:
-        raise DataError(
-            f"cannot write {manifest}: {exc.strerror or exc}; use --out", path=manifest
-        ) from exc
-    try:
-        from mlauvv.datasets.folder import load_flight
-
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always")
-            flight = load_flight(manifest)
-        for wmsg in caught:
-            warn(str(wmsg.message))
-    except MlauvvError:
-        manifest.unlink(missing_ok=True)
-        poses_out.unlink(missing_ok=True)
-        raise
+    flight = write_checked_manifest(manifest, doc, poses_out, rows, warn)
     notes["heading_source"] = heading_source or "none"
     notes["altitude_source"] = alt_source
     return ImportResult(manifest, poses_out, flight, notes, said), found, chosen
