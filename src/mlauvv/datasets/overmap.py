@@ -30,9 +30,8 @@ import numpy as np
 
 from mlauvv.datasets.overmap_paths import TRAJECTORIES, plan_path
 from mlauvv.datasets.synthetic.camera import CameraEffects, FrameRenderer
-from mlauvv.datasets.synthetic.flight import FlightTruth, draw_priors, max_tilt
+from mlauvv.datasets.synthetic.flight import FlightTruth, draw_priors, jittered_truth, max_tilt
 from mlauvv.datasets.synthetic.projection import footprint_radius
-from mlauvv.datasets.synthetic.trajectory import wander
 from mlauvv.datasets.synthetic.world import (
     STREAM_FRAME,
     STREAM_TRAJECTORY,
@@ -299,17 +298,7 @@ def _truth(seed: int, cfg: OvermapConfig, box) -> FlightTruth:
     path = plan_path(cfg.trajectory, inner, cfg.path_length, footprint, rng)
     t = np.arange(cfg.n_frames) * cfg.frame_interval
     xy, course = path.sample(cfg.speed * t)
-    # Same draw order as the synthetic world's flights (see synthetic.flight._truth).
-    side = wander(rng, t, cfg.cross_track_m, (30, 150))
-    yaw = wander(rng, t, cfg.yaw_jitter_deg, (15, 90))
-    alt = cfg.altitude + wander(rng, t, cfg.altitude_jitter_m, (20, 120))
-    exposure = 1.0 + wander(rng, t, cfg.exposure_jitter, (10, 60))
-    pitch = wander(rng, t, cfg.pitch_jitter_deg, (8, 40))
-    roll = wander(rng, t, cfg.roll_jitter_deg, (8, 40))
-    c = np.radians(course)
-    left = np.column_stack([-np.cos(c), np.sin(c)])
-    pos = xy + side[:, None] * left
-    return FlightTruth(pos, (course + yaw) % 360.0, alt, exposure, pitch, roll, course % 360.0)
+    return jittered_truth(rng, t, xy, course, cfg)
 
 
 def render_overmap(

@@ -86,6 +86,20 @@ def _truth(seed: int, cfg: SyntheticConfig, world: World) -> FlightTruth:
             f"(at most {most} frames)"
         )
     xy, course = path.sample(cfg.speed * t)
+    return jittered_truth(rng, t, xy, course, cfg, origin=world.config.origin)
+
+
+def jittered_truth(
+    rng: np.random.Generator,
+    t: np.ndarray,
+    xy: np.ndarray,
+    course: np.ndarray,
+    cfg: Any,
+    origin: tuple[float, float] = (0.0, 0.0),
+) -> FlightTruth:
+    """The flown truth along a planned path ``xy`` (with its ``course``) at times ``t``:
+    cross-track, yaw, altitude, exposure, pitch and roll wander by ``cfg``'s jitter amplitudes.
+    Shared by the synthetic world and renders over real orthophotos."""
     # Fixed draw order, independent of n_frames: a shorter flight is a prefix of a longer one.
     side = wander(rng, t, cfg.cross_track_m, (30, 150))
     yaw = wander(rng, t, cfg.yaw_jitter_deg, (15, 90))
@@ -96,8 +110,7 @@ def _truth(seed: int, cfg: SyntheticConfig, world: World) -> FlightTruth:
     roll = wander(rng, t, cfg.roll_jitter_deg, (8, 40))
     c = np.radians(course)
     left = np.column_stack([-np.cos(c), np.sin(c)])
-    e0, n0 = world.config.origin
-    pos = xy + side[:, None] * left + np.array([e0, n0])
+    pos = xy + side[:, None] * left + np.asarray(origin, float)
     return FlightTruth(pos, (course + yaw) % 360.0, alt, exposure, pitch, roll, course % 360.0)
 
 
