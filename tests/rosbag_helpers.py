@@ -28,12 +28,14 @@ def synthetic_bag(
     with_info: bool = True,
     attitude: str = "quaternion",
     seed: int = 1,
+    bad_latitude_at: int | None = None,
 ) -> tuple[Path, Path, object]:
     """Write the synthetic ``small`` flight of ``seed`` as a ROS 2 bag folder in ``out``.
 
     ``storage``: ``mcap`` or ``sqlite3`` (a rosbag2 folder), or ``ros1`` (a ROS 1 ``.bag`` file).
     Returns ``(bag, reference image, flight)``. Frames at 1 s, GNSS at 2 Hz between and
     around them, attitude (``quaternion``: QuaternionStamped, ``imu``: Imu, ``none``) at 2 Hz.
+    ``bad_latitude_at``: index of a GNSS message whose latitude is written off the globe.
     """
     flight = render_flight(seed=seed, preset="small", n_frames=n_frames)
     ros1 = storage == "ros1"
@@ -79,12 +81,14 @@ def synthetic_bag(
         alts = np.array([r.altitude for r in recs])
         t_s = np.array([r.timestamp for r in recs])
         t_half = np.arange(t_s[0] - 0.5, t_s[-1] + 0.75, 0.5)
-        for t in t_half:
+        for j, t in enumerate(t_half):
             t_ns = T0_NS + round(t * 1e9)
             e = np.interp(t, t_s, pos[:, 0])
             n = np.interp(t, t_s, pos[:, 1])
             if c_gnss is not None:
                 lon, lat = to_ll.transform(e, n)
+                if j == bad_latitude_at:
+                    lat = 412.5
                 status = M["sensor_msgs/msg/NavSatStatus"](status=0, service=1)
                 fix = M["sensor_msgs/msg/NavSatFix"](
                     header=header(t_ns, "gps"), status=status, latitude=lat, longitude=lon,

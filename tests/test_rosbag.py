@@ -100,6 +100,16 @@ def test_a_bag_without_gnss_is_refused_naming_what_is_missing(tmp_path, capsys):
     assert not (bag / "flight.toml").exists()
 
 
+def test_a_gnss_fix_off_the_globe_is_refused_naming_topic_and_time(tmp_path, capsys):
+    bag, ref, _ = synthetic_bag(tmp_path, n_frames=2, bad_latitude_at=1)
+    with pytest.raises(DataError, match=r"/gnss/fix at \d+ ns: NavSatFix latitude 412.5"):
+        import_bag(bag, reference=ref, altitude=50.0)
+    assert main(["flight", "import", str(bag), "--altitude", "50"]) == 2
+    err = capsys.readouterr().err
+    assert "off the globe" in err and err.count("\n") == 1
+    assert not (bag / "flight.toml").exists()
+
+
 def test_topics_can_be_named_and_wrong_names_or_types_are_refused(mcap_bag, tmp_path):
     bag, _ref, _ = mcap_bag
     with pytest.raises(InputError, match="no such topic"):

@@ -234,6 +234,15 @@ def read_series(
                 elif c.topic == topics["gnss"]:
                     msg = r.deserialize(raw, c.msgtype)
                     ok = int(msg.status.status) >= 0 and math.isfinite(msg.latitude + msg.longitude)
+                    if ok and not (abs(msg.latitude) <= 90.0 and abs(msg.longitude) <= 180.0):
+                        # A fix that claims to be valid but lies off the globe is a broken
+                        # driver or a unit mix-up (radians, 1e7 integers): interpolating it
+                        # would put frames anywhere, so refuse rather than drop it silently.
+                        raise DataError(
+                            f"{p} {c.topic} at {t} ns: NavSatFix latitude {msg.latitude} / "
+                            f"longitude {msg.longitude} is off the globe (degrees expected)",
+                            path=p,
+                        )
                     if ok:
                         g_ns.append(_stamp_ns(msg, t))
                         lat.append(float(msg.latitude))
