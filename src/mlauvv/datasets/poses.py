@@ -138,7 +138,15 @@ def _row(raw: dict, line: int, p: Path) -> PoseRow:
             f"{top:g} m; is it in mm or feet?)",
             path=p,
         )
-    heading = _number(cell("heading"), where("heading"), path=p) if cell("heading") else None
+    heading = None
+    if cell("heading"):
+        # An empty cell is an unknown heading; say so, since NaN is how many tools write one.
+        try:
+            heading = _number(cell("heading"), where("heading"), path=p)
+        except DataError as exc:
+            raise DataError(
+                f"{exc} (leave the cell empty where the heading is unknown)", path=p
+            ) from None
     return PoseRow(
         line=line,
         file=file,
