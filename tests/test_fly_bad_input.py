@@ -114,3 +114,19 @@ def test_a_nan_heading_cell_is_one_line_naming_line_column_and_the_way_out(
     argv = ["fly", tmp_path / "nan", "--particles", "300", "--out", tmp_path / "r.mcap"]
     assert main([str(a) for a in argv]) == 0
     assert load_flight(tmp_path / "nan").records[1].heading is None
+
+
+def test_a_turned_footprint_larger_than_the_reference_flies_and_the_log_says_why_no_fix(
+    folder, tmp_path, capsys
+):
+    # A 60 x 40 m reference holds the 43 x 35 m footprint north-up, not turned to the flight's
+    # heading (about 286 deg): the run completes on VO and every frame says why it has no fix.
+    copy_with_reference(folder, tmp_path / "narrow", 30.0, 20.0)
+    run = tmp_path / "run.mcap"
+    argv = ["fly", tmp_path / "narrow", "--particles", "300", "--out", run]
+    assert main([str(a) for a in argv]) == 0, capsys.readouterr().err
+    out = capsys.readouterr().out
+    assert "frames without a CV fix: 3" in out
+    log = read_run(run)
+    assert len(log) == 3 and not any(f.valid for f in log.fixes)
+    assert all("larger than the whole reference" in f.reason for f in log.fixes)
