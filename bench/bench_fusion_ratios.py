@@ -338,7 +338,7 @@ def main() -> None:
         f"{getattr(chooser, 'pipeline', '?')}, {FlyConfig().vo} VO, NExt-PF q = {FlyConfig().q:g}, "
         f"{FlyConfig().particles} particles); q sweep over {args.n_q} values in (0, 3)"
     )
-    t_start = time.perf_counter()
+    t_start, cpu_start = time.perf_counter(), time.process_time()
     renders: list[Render] = []
     tilts = [float(t) for t in args.tilt_deg.split(",")]
     for cond in conditions:
@@ -351,7 +351,10 @@ def main() -> None:
     for label in dict.fromkeys(r.condition for r in renders):
         leave_one_seed_out([r for r in renders if r.condition == label])
     report(renders, list(dict.fromkeys(r.condition for r in renders)), seeds)
-    print(f"\ntotal {time.perf_counter() - t_start:.0f} s")
+    print(
+        f"\ntotal {time.perf_counter() - t_start:.0f} s wall, "
+        f"{time.process_time() - cpu_start:.0f} s CPU of this process"
+    )
 
 
 if __name__ == "__main__":
