@@ -167,8 +167,17 @@ def select_eval_command(
     criteria: str | None = CRIT_OPT,
     invalid_error: float | None = INVALID_OPT,
     drop_incomplete: bool = DROP_OPT,
+    presolve: str = typer.Option(
+        "both", "--presolve", help="--aslib: pre-solving schedules off, on, or both (each twice)."
+    ),
+    save_model: Path | None = typer.Option(
+        None, "--save-model", help="--aslib: fit the first selector on all instances, save it."
+    ),
+    model: Path | None = typer.Option(
+        None, "--model", help="--aslib: judge a saved model (and its schedule) on every instance."
+    ),
     json_out: Path | None = typer.Option(None, "--json", help="Also write the report as JSON."),
-    force: bool = typer.Option(False, "--force", help="Replace an existing --json."),
+    force: bool = typer.Option(False, "--force", help="Replace an existing --json/--save-model."),
 ) -> None:
     """The paper's Tables 2 and 3 for a table; PAR10/closed gap over folds for --aslib/--flights."""
     from mlauvv.cli.select_scenario import aslib_eval, flights_eval
@@ -179,9 +188,14 @@ def select_eval_command(
     flight_tables = [Path(p.strip()) for p in (flights or "").split(",") if p.strip()]
     ins = [table, features_table, val_table, val_features_table, *flight_tables]
     ins += [*_flight_inputs(flight), *_flight_inputs(val_flight)]
-    safeio.check_outputs({"--json": json_out}, inputs=ins, force=force)  # before any work
+    if aslib is None and (save_model or model):
+        raise ConfigError("select-eval: --save-model and --model go with --aslib")
+    ins += [model] if model is not None else []
+    outs = {"--json": json_out, "--save-model": save_model}
+    safeio.check_outputs(outs, inputs=ins, force=force)  # before any work
     if aslib is not None:
-        return aslib_eval(aslib, selectors, json_out)
+        return aslib_eval(aslib, selectors, json_out, presolve=presolve, save_model=save_model,
+                          model=model)  # fmt: skip
     kw = dict(
         spec=spec, criteria=criteria, invalid_error=invalid_error, drop_incomplete=drop_incomplete
     )

@@ -24,7 +24,9 @@ def _fmt(v: float) -> str:
     return f"{v:.3f}" if np.isfinite(v) else "n/a"
 
 
-def run_scenario_eval(scen, selectors: list[str], json_out: Path | None, params=None) -> None:
+def run_scenario_eval(
+    scen, selectors: list[str], json_out: Path | None, params=None, presolve: str = "off"
+) -> None:
     from mlauvv.selectors.foldeval import evaluate_scenario
 
     sel = list(dict.fromkeys([*selectors, "single-best", "oracle"]))
@@ -36,18 +38,19 @@ def run_scenario_eval(scen, selectors: list[str], json_out: Path | None, params=
         def tick(name: str, i: int, n: int) -> None:
             bar.update(task, advance=1, description=f"{scen.scenario_id}: {name} fold {i + 1}/{n}")
 
-        rep = evaluate_scenario(scen, sel, params=params, progress=tick)
+        rep = evaluate_scenario(scen, sel, params=params, presolve=presolve, progress=tick)
     label = "PAR10" if rep.runtime else f"mean {rep.measure}"
     t = Table(
         title=(f"{scen.summary()}; feature costs charged: {'yes' if rep.feature_costs else 'no'}"),
         title_justify="left",
     )
-    for c in ("selector", label, "solved", "closed gap", "seconds"):
-        t.add_column(c, justify="left" if c == "selector" else "right")
+    cols = ["selector", label, "solved", "closed gap", "seconds"]
+    sched = any(s.schedules is not None for s in rep.scores)
+    for c in cols + (["pre-solving schedule"] if sched else []):
+        t.add_column(c, justify="left" if c in ("selector", "pre-solving schedule") else "right")
     for s in rep.scores:
-        t.add_row(
-            s.selector, f"{s.cost:.3f}", str(s.solved), _fmt(s.closed_gap), f"{s.seconds:.1f}"
-        )
+        row = [s.selector, f"{s.cost:.3f}", str(s.solved), _fmt(s.closed_gap), f"{s.seconds:.1f}"]
+        t.add_row(*row, *([s.schedule] if sched else []))
     console.print(t)
     console.print(
         f"SBS (best mean over all instances) {rep.sbs}: {rep.sbs_cost:.3f} ({rep.sbs_solved} "
@@ -72,11 +75,74 @@ def run_scenario_eval(scen, selectors: list[str], json_out: Path | None, params=
             tmp.write_text(json.dumps(rep.to_dict(), indent=1), encoding="utf-8")
 
 
-def aslib_eval(folder: Path, selectors: str | None, json_out: Path | None) -> None:
+def aslib_eval(
+    folder: Path,
+    selectors: str | None,
+    json_out: Path | None,
+    *,
+    presolve: str = "off",
+    save_model: Path | None = None,
+    model: Path | None = None,
+) -> None:
     from mlauvv.selectors.aslib_read import read_scenario
+    from mlauvv.selectors.foldeval import PRESOLVE
 
+    if presolve not in PRESOLVE:
+        raise ConfigError(f"--presolve {presolve!r}: expected one of {', '.join(PRESOLVE)}")
     scen = read_scenario(folder)
-    run_scenario_eval(scen, _names(selectors or ASLIB_SELECTORS), json_out)
+    if model is not None:
+        return _judge_model(scen, model, json_out)
+    names = _names(selectors or ASLIB_SELECTORS)
+    if save_model is not None:
+        return _save_model(scen, names[0], presolve != "off", save_model)
+    run_scenario_eval(scen, names, json_out, presolve=presolve)
+
+
+def _save_model(scen, name: str, presolve: bool, out: Path) -> None:
+    from mlauvv.framework.core import safeio
+    from mlauvv.selectors.aslib_model import train_scenario_model
+    from mlauvv.selectors.persistence import save_model
+
+    m = train_scenario_model(scen, name, presolve=presolve)
+    with safeio.claim_outputs([out]):
+        save_model(m, out)
+    console.print(
+        f"{name} on all {len(scen)} instances of {scen.scenario_id}, pre-solving schedule: "
+        f"{m.schedule.describe()} -> {out}"
+    )
+
+
+def _judge_model(scen, path: Path, json_out: Path | None) -> None:
+    """A saved model (trained elsewhere) charged on every instance of ``scen``."""
+    from mlauvv.selectors.aslib_model import scenario_features
+    from mlauvv.selectors.foldeval import NO_FEATURES, closed_gap, predict_columns
+    from mlauvv.selectors.persistence import load_model
+
+    m = load_model(path, check_pipelines=False)
+    if not m.aslib or m.pipelines != list(scen.algorithms):
+        raise ConfigError(
+            f"model file {path}: trained on {m.feature_spec!r} with algorithms {m.pipelines}, "
+            f"not on {scen.scenario_id}'s {list(scen.algorithms)}"
+        )
+    rows = np.arange(len(scen))
+    cols = predict_columns(m.selector, scen, rows, scenario_features(m, scen))
+    feats = m.selector_name not in NO_FEATURES
+    charged = scen.charged(rows, cols, features=feats, schedule=m.schedule)
+    sbs, vbs = float(scen.cost.mean(axis=0).min()), float(scen.cost.min(axis=1).mean())
+    gap = closed_gap(sbs, vbs, float(charged.mean()))
+    solved = int(scen.solved(rows, charged).sum())
+    console.print(
+        f"{m.selector_name} ({path}) on {scen.summary()}: cost {charged.mean():.3f}, solved "
+        f"{solved}, closed gap {_fmt(gap)} (SBS {sbs:.3f}, VBS {vbs:.3f}; its training "
+        f"instances included); pre-solving schedule: {m.schedule.describe()}"
+    )
+    if json_out is not None:
+        from mlauvv.framework.core import safeio
+
+        doc = {"selector": m.selector_name, "cost": float(charged.mean()), "solved": solved,
+               "closed_gap": gap, "schedule": m.schedule.to_json()}  # fmt: skip
+        with safeio.atomic_path(Path(json_out)) as tmp:
+            tmp.write_text(json.dumps(doc, indent=1), encoding="utf-8")
 
 
 def flights_eval(tables: str, selectors: str | None, json_out: Path | None, load) -> None:

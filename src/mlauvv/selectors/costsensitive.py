@@ -69,14 +69,15 @@ class CostSelector(SelectorBase):
         self.classes_ = cand
         grid = self.GRID if (self.tune and self.GRID and X.shape[0] >= 4) else [{}]
         self.__dict__.pop("_loo_order", None)  # k-NN's leave-one-out cache, per fit
-        best: tuple[float, dict[str, Any], dict[str, Any]] | None = None
+        best: tuple[float, dict[str, Any], dict[str, Any], np.ndarray] | None = None
         for g in grid:
             self._fit_costs(X, c, **g)
-            score = oob_mean_cost(self._oob_choices(X, c), c)
+            choice = self._oob_choices(X, c)
+            score = oob_mean_cost(choice, c)
             if best is None or score < best[0]:
-                best = (score, dict(g), self._fitted())
+                best = (score, dict(g), self._fitted(), choice)
         assert best is not None  # the grid has at least one entry
-        self.oob_cost_, self.chosen_params_, fitted = best
+        self.oob_cost_, self.chosen_params_, fitted, self.oob_choice_ = best
         self._restore(fitted)
         self.__dict__.pop("_loo_order", None)
         return self

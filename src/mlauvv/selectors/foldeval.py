@@ -13,11 +13,19 @@ and is reported as a row like any other.
 
 Missing feature values are imputed with the training folds' column medians (0 where a column
 is missing everywhere), learnt on the training folds only.
+
+Pre-solving (``presolve="on"`` or ``"both"``, runtime scenarios): per fold, a static schedule
+(:mod:`presolve`) is chosen on the training folds from the selector's out-of-sample choices
+there (its out-of-bag ones where it has them, else those of ``inner_folds`` inner folds) and
+run before the selector on the test fold. With ``"both"`` every selector (but the oracle)
+is reported twice, ``NAME`` without and ``NAME+presolve`` with its schedules, from the same
+fits.
 """
 
 from __future__ import annotations
 
 import time
+import warnings
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass, field
 from typing import Any
@@ -26,6 +34,7 @@ import numpy as np
 
 from mlauvv.errors import ConfigError, DataError
 from mlauvv.framework.core.registry import Registries, registries
+from mlauvv.selectors.presolve import Schedule, choose_schedule
 from mlauvv.selectors.scenario import Scenario
 
 NO_FEATURES = ("single-best", "oracle", "random")
@@ -45,6 +54,18 @@ class SelectorScore:
     """CPU time of this process for the selector (wall time misleads on a shared machine)."""
     extras: dict[str, float] = field(default_factory=dict)
     """Sum over instances of each of the scenario's extra measures (e.g. error_m)."""
+    schedules: list[list[dict[str, Any]]] | None = None
+    """Per fold, the pre-solving schedule used (None: the selector ran without one)."""
+
+    @property
+    def schedule(self) -> str:
+        """What the schedule column says: ``-`` without; else folds with one and mean total."""
+        if self.schedules is None:
+            return "-"
+        used = [sum(float(x["budget"]) for x in f) for f in self.schedules if f]
+        if not used:
+            return f"none of {len(self.schedules)} folds"
+        return f"{len(used)}/{len(self.schedules)} folds, mean {np.mean(used):.3g} s"
 
     @property
     def par10(self) -> float:
@@ -81,6 +102,8 @@ class ScenarioReport:
                 "seconds": s.seconds,
                 "cpu_seconds": s.cpu_seconds,
                 "choices": s.choices,
+                "schedule": s.schedule,
+                "schedules": s.schedules,
                 **({"extras": s.extras} if s.extras else {}),
             }
             for s in self.scores
@@ -94,11 +117,19 @@ def closed_gap(sbs: float, vbs: float, value: float) -> float:
     return float((sbs - value) / (sbs - vbs)) if sbs - vbs > 1e-12 else float("nan")
 
 
+def column_medians(train: np.ndarray) -> np.ndarray:
+    """The training columns' medians over finite values (0 where a column has none)."""
+    if not len(train):
+        return np.zeros(train.shape[1] if train.ndim == 2 else 0)
+    with np.errstate(all="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # an all-NaN column: 0 below
+        med = np.nanmedian(np.where(np.isfinite(train), train, np.nan), axis=0)
+    return np.where(np.isfinite(med), med, 0.0)
+
+
 def impute(train: np.ndarray, *others: np.ndarray) -> list[np.ndarray]:
     """Fill NaN with the training columns' medians (0 where a column has no value at all)."""
-    with np.errstate(all="ignore"):
-        med = np.nanmedian(np.where(np.isfinite(train), train, np.nan), axis=0) if len(train) else 0
-    med = np.where(np.isfinite(med), med, 0.0)
+    med = column_medians(train)
     return [np.where(np.isfinite(a), a, med) for a in (train, *others)]
 
 
@@ -133,18 +164,83 @@ def predict_columns(sel: Any, scen: Scenario, rows: np.ndarray, X: np.ndarray) -
     return np.array([col[p] for p in pred], dtype=np.int64)
 
 
+def out_of_sample_choices(
+    sel: Any,
+    name: str,
+    scen: Scenario,
+    rows: np.ndarray,
+    X: np.ndarray,
+    *,
+    params: Mapping[str, Any] | None = None,
+    regs: Registries | None = None,
+    inner_folds: int = 3,
+    seed: int = 0,
+) -> np.ndarray:
+    """Column choices for the training ``rows`` that no model trained on them made: the fitted
+    selector's out-of-bag ones (``oob_choice_``, over its ``classes_``) where it has them, else
+    those of ``inner_folds`` seeded inner folds (one fit each)."""
+    model = getattr(sel, "model_", sel)  # auto: its chosen approach's
+    oob = getattr(model, "oob_choice_", None)
+    if oob is not None and len(oob) == len(rows):
+        col = {a: j for j, a in enumerate(scen.algorithms)}
+        return np.array([col[str(model.classes_[c])] for c in oob], dtype=np.int64)
+    from sklearn.model_selection import KFold
+
+    out = np.empty(len(rows), dtype=np.int64)
+    k = max(2, min(inner_folds, len(rows)))
+    for a, b in KFold(k, shuffle=True, random_state=seed).split(rows):
+        Xa, Xb = impute(X[a], X[b])
+        inner = fit_on(name, scen, rows[a], Xa, params=params, regs=regs)
+        out[b] = predict_columns(inner, scen, rows[b], Xb)
+    return out
+
+
+def schedule_for(
+    scen: Scenario, rows: np.ndarray, choice: np.ndarray, *, features: bool, **search: Any
+) -> Schedule:
+    """The pre-solving schedule for training ``rows`` given out-of-sample ``choice``."""
+    if not scen.runtime or len(rows) == 0:
+        return Schedule()
+    after = scen.charged(rows, choice, features=features)
+    return choose_schedule(
+        scen.cost[rows], after, scen.algorithms, cutoff=float(scen.cutoff or 0.0),
+        penalty=scen.penalty, **search,
+    )  # fmt: skip
+
+
+def _score(
+    scen: Scenario, name: str, charged: np.ndarray, chosen: np.ndarray, seconds: tuple, gap
+) -> SelectorScore:
+    all_rows = np.arange(len(scen))
+    mean = float(charged.mean())
+    names, counts = np.unique(chosen, return_counts=True)
+    return SelectorScore(
+        selector=name, cost=mean, solved=int(scen.solved(all_rows, charged).sum()),
+        closed_gap=gap(mean), seconds=seconds[0], cpu_seconds=seconds[1],
+        choices={scen.algorithms[j]: int(c) for j, c in zip(names, counts, strict=True)},
+        extras={k: float(v[all_rows, chosen].sum()) for k, v in scen.extras.items()},
+    )  # fmt: skip
+
+
+PRESOLVE = ("off", "on", "both")
+
+
 def evaluate_scenario(
     scen: Scenario,
     selectors: Sequence[str],
     *,
     params: Mapping[str, Mapping[str, Any]] | None = None,
     feature_costs: bool = True,
+    presolve: str = "off",
+    schedule_search: Mapping[str, Any] | None = None,
     regs: Registries | None = None,
     progress: Callable[[str, int, int], None] | None = None,
 ) -> ScenarioReport:
     """Run every selector over the scenario's folds (see the module docstring)."""
     if not selectors:
         raise ConfigError("select-eval: give at least one selector")
+    if presolve not in PRESOLVE:
+        raise ConfigError(f"presolve {presolve!r} must be one of {list(PRESOLVE)}")
     folds = np.unique(scen.folds)
     if folds.size < 2:
         raise DataError(f"scenario {scen.scenario_id}: needs at least 2 folds, has {folds.size}")
@@ -156,11 +252,16 @@ def evaluate_scenario(
     vbs_cost = scen.cost.min(axis=1)
     sbs_mean, vbs_mean = float(sbs_cost.mean()), float(vbs_cost.mean())
     params = params or {}
+    search = dict(schedule_search or {})
     scores = []
     for name in dict.fromkeys(selectors):
         t0, c0 = time.perf_counter(), time.process_time()
-        charged = np.empty(n)
-        chosen = np.empty(n, dtype=np.int64)
+        feats = feature_costs and name not in NO_FEATURES
+        # Schedules only where they can mean something: runtime scenarios, not the oracle.
+        sched = presolve != "off" and scen.runtime and name != "oracle"
+        charged, chosen = np.empty(n), np.empty(n, dtype=np.int64)
+        charged_s = np.empty(n)
+        schedules: list[list[dict[str, Any]]] = []
         for fi, f in enumerate(folds):
             if progress is not None:
                 progress(name, fi, folds.size)
@@ -169,21 +270,21 @@ def evaluate_scenario(
             sel = fit_on(name, scen, tr, Xtr, params=params.get(name), regs=regs)
             cols = predict_columns(sel, scen, te, Xte)
             chosen[te] = cols
-            charged[te] = scen.charged(te, cols, features=feature_costs and name not in NO_FEATURES)
-        mean = float(charged.mean())
-        names, counts = np.unique(chosen, return_counts=True)
-        scores.append(
-            SelectorScore(
-                selector=name,
-                cost=mean,
-                solved=int(scen.solved(all_rows, charged).sum()),
-                closed_gap=closed_gap(sbs_mean, vbs_mean, mean),
-                seconds=time.perf_counter() - t0,
-                cpu_seconds=time.process_time() - c0,
-                choices={scen.algorithms[j]: int(c) for j, c in zip(names, counts, strict=True)},
-                extras={k: float(v[all_rows, chosen].sum()) for k, v in scen.extras.items()},
-            )
-        )
+            charged[te] = scen.charged(te, cols, features=feats)
+            if sched:
+                oos = out_of_sample_choices(sel, name, scen, tr, scen.X[tr],
+                                            params=params.get(name), regs=regs)  # fmt: skip
+                s = schedule_for(scen, tr, oos, features=feats, **search)
+                schedules.append(s.to_json())
+                charged_s[te] = scen.charged(te, cols, features=feats, schedule=s)
+        secs = (time.perf_counter() - t0, time.process_time() - c0)
+        gap = lambda v: closed_gap(sbs_mean, vbs_mean, v)  # noqa: E731
+        if presolve != "on" or not sched:
+            scores.append(_score(scen, name, charged, chosen, secs, gap))
+        if sched:
+            row = _score(scen, f"{name}+presolve", charged_s, chosen, secs, gap)
+            row.schedules = schedules
+            scores.append(row)
     return ScenarioReport(
         scenario_id=scen.scenario_id, measure=scen.measure, runtime=scen.runtime,
         n_instances=n, n_folds=int(folds.size), sbs=scen.algorithms[sbs_j], sbs_cost=sbs_mean,

@@ -9,7 +9,15 @@ Layout (``format: "mlauvv-selector"``, ``version: 1``)::
      "features": {"spec": "stats8", "names": [...]},
      "target": "class", "class_map": {"building": "..."} | null,
      "criteria": {"error": 1.0, "time_ms": 0.0, "invalid_error_m": 42.0},
+     "schedule": [{"algorithm": "QuBE", "budget": 9.1}, ...] | null,  # optional, see below
      "state": {...}}                          # learned arrays as nested lists (see each selector)
+
+A model trained on an ASlib scenario has ``features.spec`` ``"aslib:<scenario_id>"``: its
+features are the scenario's feature_values columns (not computed by a plugin) and its
+``pipelines`` the scenario's algorithm names (not localisation pipelines); ``criteria`` holds
+the ``cutoff``. ``schedule`` is the pre-solving schedule run before the selector
+(:mod:`presolve`): slots of an algorithm among ``pipelines`` and a budget in seconds, together
+below the cutoff; absent or null: none.
 
 Loading reads JSON only (``json.loads`` never runs code), maps ``selector`` through the
 registry (never an import path), rebuilds the selector from plain numbers with shape checks,
@@ -32,10 +40,12 @@ from mlauvv.framework.core.registry import Registries, registries
 from mlauvv.framework.core.safeio import atomic_path
 from mlauvv.framework.core.validate import check_file_size, json_depth, limit
 from mlauvv.framework.evaluation.pipeline import PipelineSpec
+from mlauvv.selectors.presolve import Schedule
 
 FORMAT = "mlauvv-selector"
 VERSION = 1
 MAX_BYTES = 64 * 1024 * 1024
+ASLIB_SPEC = "aslib:"
 _SCALAR = (str, int, float, bool, type(None))
 
 
@@ -51,6 +61,13 @@ class SelectorModel:
     target: str = "class"
     class_map: dict[str, str] | None = None
     criteria: dict[str, Any] = field(default_factory=dict)
+    schedule: Schedule = field(default_factory=Schedule)
+    """Pre-solving schedule run before the selector (empty: none)."""
+
+    @property
+    def aslib(self) -> bool:
+        """Trained on an ASlib scenario: features from its files, algorithms not pipelines."""
+        return self.feature_spec.startswith(ASLIB_SPEC)
 
     def predict(self, X: np.ndarray) -> np.ndarray:
         """``(n, d)`` features -> ``(n,)`` pipeline names."""
@@ -58,6 +75,11 @@ class SelectorModel:
 
     def extractor(self, *, regs: Registries | None = None):
         """The :class:`~mlauvv.plugins.features.FeatureSet` of ``feature_spec`` (built once)."""
+        if self.aslib:
+            raise ModelFileError(
+                f"model of {self.feature_spec!r}: its features are the scenario's feature "
+                "values, not computed from images"
+            )
         if not hasattr(self, "_extractor"):
             from mlauvv.framework.core.features import make_features
 
@@ -103,6 +125,7 @@ def model_document(model: SelectorModel) -> dict[str, Any]:
         "target": model.target,
         "class_map": dict(model.class_map) if model.class_map is not None else None,
         "criteria": dict(model.criteria),
+        "schedule": model.schedule.to_json() if model.schedule else None,
         "state": sel._get_state(),
     }
 
@@ -195,7 +218,11 @@ def _build(doc: dict[str, Any], regs: Registries, check_pipelines: bool) -> Sele
         raise ModelFileError("'params' and 'state' must be objects")
     _check_scalar_params(params, f"selector {name!r}")
     pipelines = _str_list(doc.get("pipelines"), "'pipelines'")
-    for p in pipelines:
+    feats = doc.get("features")
+    if not isinstance(feats, dict) or not isinstance(feats.get("spec"), str):
+        raise ModelFileError("'features' must hold 'spec' and 'names'")
+    aslib = feats["spec"].startswith(ASLIB_SPEC)
+    for p in [] if aslib else pipelines:
         spec = PipelineSpec.parse(p)
         if check_pipelines:
             try:
@@ -204,9 +231,6 @@ def _build(doc: dict[str, Any], regs: Registries, check_pipelines: bool) -> Sele
                 raise ModelFileError(
                     f"chooses pipeline {p!r}, which this installation cannot run: {exc}"
                 ) from exc
-    feats = doc.get("features")
-    if not isinstance(feats, dict) or not isinstance(feats.get("spec"), str):
-        raise ModelFileError("'features' must hold 'spec' and 'names'")
     names = _str_list(feats.get("names"), "'features.names'")
     target = doc.get("target")
     if target not in ("class", "frame"):
@@ -219,9 +243,16 @@ def _build(doc: dict[str, Any], regs: Registries, check_pipelines: bool) -> Sele
     crit = doc.get("criteria", {})
     if not isinstance(crit, dict):
         raise ModelFileError("'criteria' must be an object")
+    schedule = Schedule.from_json(doc.get("schedule"), algorithms=pipelines)
+    cutoff = crit.get("cutoff")
+    if schedule and not (isinstance(cutoff, int | float) and schedule.total < cutoff):
+        raise ModelFileError(
+            f"'schedule' takes {schedule.total:g} s, which needs a 'criteria.cutoff' above it "
+            f"(got {cutoff!r})"
+        )
     from mlauvv.framework.core.features import make_features
 
-    spec_names = make_features(feats["spec"], regs=regs).feature_names
+    spec_names = names if aslib else make_features(feats["spec"], regs=regs).feature_names
     if list(spec_names) != list(names):
         raise ModelFileError(
             f"features {feats['spec']!r} give {spec_names} here, but the model was trained on "
@@ -245,6 +276,7 @@ def _build(doc: dict[str, Any], regs: Registries, check_pipelines: bool) -> Sele
         target=target,
         class_map=cm,
         criteria=crit,
+        schedule=schedule,
     )
 
 
@@ -260,7 +292,9 @@ def load_selector(
       a pipeline that was best nowhere is never a target);
     * ``feature_names_`` and ``feature_spec_`` (e.g. ``"stats8"``);
     * ``features_``: the ready extractor (``extract(gray) -> (d,)``, ``feature_names``);
-    * ``target_`` (``"class"`` / ``"frame"``), ``class_map_`` and ``criteria_``.
+    * ``target_`` (``"class"`` / ``"frame"``), ``class_map_`` and ``criteria_``;
+    * ``schedule_``: the pre-solving schedule (empty: none); ``features_`` is None for a model
+      of an ASlib scenario.
 
     Errors are :class:`ModelFileError` naming the file (see :func:`load_model`).
     """
@@ -270,9 +304,10 @@ def load_selector(
     sel.feature_names_ = list(model.feature_names)
     sel.feature_spec_ = model.feature_spec
     try:
-        sel.features_ = model.extractor(regs=regs)
+        sel.features_ = None if model.aslib else model.extractor(regs=regs)
     except MlauvvError as exc:  # pragma: no cover - _build already built this spec once
         raise ModelFileError(f"model file {path}: {exc}", path=Path(path)) from exc
+    sel.schedule_ = model.schedule
     sel.target_ = model.target
     sel.class_map_ = model.class_map
     sel.criteria_ = dict(model.criteria)

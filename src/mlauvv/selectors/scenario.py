@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from mlauvv.errors import ConfigError, DataError
+from mlauvv.selectors.presolve import Schedule, after_presolve, presolved_at
 
 PAR_FACTOR = 10.0
 
@@ -100,23 +101,37 @@ class Scenario:
         return len(self.instances)
 
     # -- what a choice costs ---------------------------------------------------------------
-    def charged(self, rows: np.ndarray, choice: np.ndarray, *, features: bool = True) -> np.ndarray:
+    def charged(
+        self,
+        rows: np.ndarray,
+        choice: np.ndarray,
+        *,
+        features: bool = True,
+        schedule: Schedule | None = None,
+    ) -> np.ndarray:
         """Cost of running algorithm column ``choice[i]`` on instance ``rows[i]``.
 
         With ``features`` (a selector that needs features) a runtime scenario charges the
         feature cost: feature time + runtime over the cutoff is a timeout, and an instance that
-        a feature step presolved costs that step's cumulative feature time.
+        a feature step presolved costs that step's cumulative feature time. A pre-solving
+        ``schedule`` runs first (runtime scenarios; accounting in :mod:`presolve`).
         """
         rows, choice = np.asarray(rows), np.asarray(choice)
         base = self.cost[rows, choice]
-        if not (features and self.runtime):
+        if self.runtime and features:
+            fc = self._fc()[rows]
+            total = np.where(base < self.penalty, base + fc, self.penalty)
+            total = np.where(total > float(self.cutoff or 0.0), self.penalty, total)
+            pre = self._pre()[rows]
+            cut = float(self.cutoff or 0.0)
+            base = np.where(np.isfinite(pre), np.where(pre <= cut, pre, self.penalty), total)
+        if not (schedule and self.runtime):
             return base
-        fc = self._fc()[rows]
-        total = np.where(base < self.penalty, base + fc, self.penalty)
-        total = np.where(total > float(self.cutoff or 0.0), self.penalty, total)
-        pre = self._pre()[rows]
-        cut = float(self.cutoff or 0.0)
-        return np.where(np.isfinite(pre), np.where(pre <= cut, pre, self.penalty), total)
+        schedule.check(self.algorithms, float(self.cutoff or 0.0))
+        cols = [self.algorithms.index(s.algorithm) for s in schedule.slots]
+        at = presolved_at(self.cost[rows], cols, [s.budget for s in schedule.slots])
+        rest = after_presolve(base, schedule.total, float(self.cutoff or 0.0), self.penalty)
+        return np.where(np.isfinite(at), at, rest)
 
     def solved(self, rows: np.ndarray, charged: np.ndarray) -> np.ndarray:
         """Which charged costs are solved runs (runtime) -- all True for quality scenarios."""
