@@ -68,6 +68,43 @@ def orientation_field(
     return re, im
 
 
+def _dft_size(n: int) -> int:
+    """The DFT length for ``n`` samples: OpenCV's optimal size, but even (an odd length such as
+    625 takes OpenCV's real DFT twice as long as 640)."""
+    return 2 * cv2.getOptimalDFTSize((n + 1) // 2)
+
+
+def _spectrum(a: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+    """Forward real DFT (OpenCV's packed CCS layout) of ``a`` zero-padded to ``shape``."""
+    h, w = a.shape
+    padded = cv2.copyMakeBorder(a, 0, shape[0] - h, 0, shape[1] - w, cv2.BORDER_CONSTANT, value=0)
+    return cv2.dft(padded, nonzeroRows=h)
+
+
+def _correlate(prepared: dict[str, Any], re_t: np.ndarray, im_t: np.ndarray) -> np.ndarray:
+    """``TM_CCORR`` of the real plus that of the imaginary parts, ``(H - h + 1, W - w + 1)``.
+
+    By DFT, with the two products summed before one inverse transform (5 real DFTs where two
+    ``cv2.matchTemplate`` calls take 6 and re-tile the image); the search image's spectra are
+    kept in ``prepared`` so that the many templates of a heading search pay for them once. A
+    circular correlation of length >= H is exact over the valid positions (no wrap-around).
+    """
+    re_s, im_s = prepared["re"], prepared["im"]
+    big_h, big_w = re_s.shape
+    spectra = prepared.get("spectra")
+    if spectra is None:
+        shape = (_dft_size(big_h), _dft_size(big_w))
+        spectra = prepared["spectra"] = (_spectrum(re_s, shape), _spectrum(im_s, shape))
+    f_re, f_im = spectra
+    shape = f_re.shape
+    h, w = re_t.shape
+    prod = cv2.mulSpectrums(f_re, _spectrum(re_t, shape), 0, conjB=True)
+    prod += cv2.mulSpectrums(f_im, _spectrum(im_t, shape), 0, conjB=True)
+    out_h, out_w = big_h - h + 1, big_w - w + 1
+    flags = cv2.DFT_INVERSE | cv2.DFT_REAL_OUTPUT | cv2.DFT_SCALE
+    return cv2.dft(prod, flags=flags, nonzeroRows=out_h)[:out_h, :out_w]
+
+
 def _box_sums(ii: np.ndarray, h: int, w: int) -> np.ndarray:
     """Sums over every ``h x w`` window of the image whose integral image is ``ii``."""
     return ii[h:, w:] - ii[:-h, w:] - ii[h:, :-w] + ii[:-h, :-w]
@@ -165,9 +202,7 @@ class GradientOrientationMatcher(Algorithm):
             return invalid(
                 "constant search region (no texture in the reference window): orientation undefined"
             )
-        # Two one-channel correlations are ~4x cheaper in OpenCV than one two-channel one.
-        surface = np.asarray(cv2.matchTemplate(re_s, re_t, cv2.TM_CCORR), np.float32)
-        surface = surface + np.asarray(cv2.matchTemplate(im_s, im_t, cv2.TM_CCORR), np.float32)
+        surface = _correlate(prepared, re_t, im_t)
         h, w = t.shape
         den = np.sqrt(np.maximum(_box_sums(ii, h, w), 0.0) * t_energy).astype(np.float32)
         floor = np.float32(1e-6 * math.sqrt(t_energy * s_energy / n_s * h * w) + _EPS)

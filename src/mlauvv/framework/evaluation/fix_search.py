@@ -96,6 +96,11 @@ class SearchPlan:
         self.evals = 0
         self.level = 0
         self._shrunk: dict[int, tuple[np.ndarray, float]] = {}
+        # Per fix: the matcher's prepared crops per (level, box), which keep the search image's
+        # spectra for every template matched in that box, and the templates per (heading,
+        # scale, level), so that the footprint check's template is not built twice.
+        self._crops: dict[tuple[int, tuple[int, int, int, int]], Any] = {}
+        self._templates: dict[tuple[float, float, int], tuple] = {}
 
     @classmethod
     def make(cls, pipeline, frame, reference, prior, heading, sigma_h, sigma_s, p) -> SearchPlan:
@@ -132,10 +137,14 @@ class SearchPlan:
         matcher = self.pipeline.matcher
         if not (hasattr(matcher, "prepare") and hasattr(matcher, "crop_prepared")):
             return edges[y0:y1, x0:x1]
-        prepared = self.pipeline.cached_edges(
-            self.reference, lambda: matcher.prepare(edges), tag=("prepared", level)
-        )
-        return matcher.crop_prepared(prepared, box)
+        key = (level, box)
+        crop = self._crops.get(key)
+        if crop is None:
+            prepared = self.pipeline.cached_edges(
+                self.reference, lambda: matcher.prepare(edges), tag=("prepared", level)
+            )
+            crop = self._crops[key] = matcher.crop_prepared(prepared, box)
+        return crop
 
     def evaluate_template(
         self, tmpl, valid, pp, search_image, box, *, level=0, heading=None, scale=1.0
@@ -187,13 +196,51 @@ class SearchPlan:
     ) -> Candidate | None:
         """One warp + match on ``level`` in ``box`` (that level's pixels); with ``around`` (a
         level-0 candidate) only in a tight box where its principal point may have moved to."""
-        warped, valid, pp = self._warp(heading, scale, level)
-        tmpl = edge_map(self.pipeline, warped, valid, self.p.border_px)
+        tw, th = self._template_size(heading, scale, level)
+        room = self.p.min_shift_px - 1
+        if box[2] - box[0] < tw + room or box[3] - box[1] < th + room:
+            return None  # the rotated footprint does not fit: known without warping
+        tmpl, valid, pp = self.template(heading, scale, level)
         if around is not None:
             box = self._tight_box(around, box, level, pp, tmpl.shape, grow)
         return self.evaluate_template(
             tmpl, valid, pp, None, box, level=level, heading=heading, scale=scale
         )
+
+    def template(
+        self, heading: float, scale: float, level: int
+    ) -> tuple[np.ndarray, np.ndarray, tuple[float, float]]:
+        """``(edge map, valid mask, principal point)`` of the frame warped at ``level`` (cached)."""
+        key = (float(heading), float(scale), level)
+        hit = self._templates.get(key)
+        if hit is None:
+            warped, valid, pp = self._warp(heading, scale, level)
+            tmpl = edge_map(self.pipeline, warped, valid, self.p.border_px)
+            hit = self._templates[key] = (tmpl, valid, pp)
+        return hit
+
+    def _shrunk_frame(self, level: int) -> tuple[np.ndarray, float]:
+        """The gray frame shrunk (area average) for ``level``, and the factor it was shrunk by."""
+        hit = self._shrunk.get(level)
+        if hit is None:
+            gray = self.frame.gray
+            target = self.reference.gsd * 2**level
+            k = min(1.0, frame_gsd(self.frame.record) * min(self.scales) / target)
+            h, w = gray.shape
+            size = (max(1, round(w * k)), max(1, round(h * k)))
+            small = cv2.resize(gray, size, interpolation=cv2.INTER_AREA) if k < 1 else gray
+            hit = self._shrunk[level] = (small, small.shape[1] / w)
+        return hit
+
+    def _template_size(self, heading: float, scale: float, level: int) -> tuple[int, int]:
+        """``(width, height)`` of the template :meth:`template` would build (no warp)."""
+        gsd = frame_gsd(self.frame.record) * scale
+        if level == 0:
+            h, w = self.frame.gray.shape
+        else:
+            small, k = self._shrunk_frame(level)
+            (h, w), gsd = small.shape, gsd / k
+        return north_up_matrix(w, h, heading, gsd, self.reference.gsd * 2**level)[1]
 
     def _warp(self, heading: float, scale: float, level: int):
         """:func:`warp_frame` at ``level``; coarse levels warp a frame shrunk once per level
@@ -202,15 +249,7 @@ class SearchPlan:
         if level == 0:
             return warp_frame(self.frame, target, heading, scale)
         gsd = frame_gsd(self.frame.record)
-        hit = self._shrunk.get(level)
-        if hit is None:
-            gray = self.frame.gray
-            k = min(1.0, gsd * min(self.scales) / target)
-            h, w = gray.shape
-            size = (max(1, round(w * k)), max(1, round(h * k)))
-            small = cv2.resize(gray, size, interpolation=cv2.INTER_AREA) if k < 1 else gray
-            hit = self._shrunk[level] = (small, small.shape[1] / w)
-        small, k = hit
+        small, k = self._shrunk_frame(level)
         g = gsd * scale / k
         warped, valid = warp_north_up(small, heading, g, target)
         m, _ = north_up_matrix(small.shape[1], small.shape[0], heading, g, target)

@@ -228,12 +228,9 @@ def locate(
         pipeline, frame, reference, prior, heading, heading_sigma_deg, scale_sigma, p
     )
     # The footprint checks use the template at the prior heading (0 when unknown), level 0.
-    warped, valid, (px, py) = warp_frame(frame, reference.gsd, search.heading0)
-    t_warp = time.perf_counter()
-    tmpl = edge_map(pipeline, warped, valid, p.border_px)
-    t_edge = time.perf_counter()
+    tmpl, valid, (px, py) = search.template(search.heading0, 1.0, 0)
     th, tw = tmpl.shape
-    extras.update(warp_ms=(t_warp - t0) * 1e3, edge_ms=(t_edge - t_warp) * 1e3)
+    extras["template_ms"] = (time.perf_counter() - t0) * 1e3
     room = p.min_shift_px - 1  # the template must be able to move to find a peak
     rh, rw = reference.shape
     if th + room > rh or tw + room > rw:
