@@ -10,8 +10,9 @@ corners of a rotated frame would otherwise add a strong false edge along their b
   ``2 * atan2(gy, gx)`` (the *doubled* angle, so a gradient and its opposite are the same: a
   contrast reversal between two dates does not matter), magnitude saturating at 1 above the
   image's own typical gradient (``c^2 = saturation * mean |g|^2``, so gain does not matter
-  either). Score = normalised real correlation of the two fields (``cv2.matchTemplate`` on the
-  two channels, ``TM_CCORR_NORMED``); confidence = PSR of that surface, as ``ncc``.
+  either). Score = normalised real correlation of the two fields (``TM_CCORR_NORMED`` of the
+  two channels, computed by DFT in :mod:`.orientation_corr`, the search window's spectra kept
+  for all the templates of a heading search); confidence = PSR of that surface, as ``ncc``.
 * ``sift`` / ``orb``: keypoints of template and search, ratio test, RANSAC similarity
   (``cv2.estimateAffinePartial2D``). Invariant to rotation and scale, so the result also
   measures them: ``extras["rotation_deg"]`` (clockwise on screen, i.e. in image coordinates with
@@ -36,78 +37,15 @@ import numpy as np
 from mlauvv.errors import ConfigError
 from mlauvv.framework.core.base import Algorithm
 from mlauvv.framework.core.hookspecs import hookimpl
-from mlauvv.plugins.matchers import MatchResult, _check_inputs, _peak_stats
+from mlauvv.plugins.matchers import MatchResult, _check_inputs
+from mlauvv.plugins.orientation_corr import (  # orientation_field: re-exported
+    _box_sums,
+    _correlate,
+    _peak_stats,
+    orientation_field,
+)
 
 _EPS = 1e-12
-
-
-def orientation_field(
-    image: np.ndarray, mask: np.ndarray | None, saturation: float
-) -> tuple[np.ndarray, np.ndarray]:
-    """Real and imaginary parts (float32 ``(H, W)`` each) of the doubled-angle gradient field.
-
-    Pixels outside ``mask`` (and one pixel inside its border, where the Sobel kernel reads the
-    fill) are zero.
-    """
-    g = image.astype(np.float32, copy=False)
-    gx = cv2.Sobel(g, cv2.CV_32F, 1, 0, ksize=3)
-    gy = cv2.Sobel(g, cv2.CV_32F, 0, 1, ksize=3)
-    m2 = gx * gx + gy * gy
-    keep = None
-    if mask is not None:
-        keep = cv2.erode(mask.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
-        energy = float(m2[keep].mean()) if keep.any() else 0.0
-    else:
-        energy = float(cv2.mean(m2)[0])
-    den = m2 + np.float32(saturation * energy + _EPS)
-    re = (gx * gx - gy * gy) / den
-    im = (2.0 * gx * gy) / den
-    if keep is not None:
-        re[~keep] = 0.0
-        im[~keep] = 0.0
-    return re, im
-
-
-def _dft_size(n: int) -> int:
-    """The DFT length for ``n`` samples: OpenCV's optimal size, but even (an odd length such as
-    625 takes OpenCV's real DFT twice as long as 640)."""
-    return 2 * cv2.getOptimalDFTSize((n + 1) // 2)
-
-
-def _spectrum(a: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
-    """Forward real DFT (OpenCV's packed CCS layout) of ``a`` zero-padded to ``shape``."""
-    h, w = a.shape
-    padded = cv2.copyMakeBorder(a, 0, shape[0] - h, 0, shape[1] - w, cv2.BORDER_CONSTANT, value=0)
-    return cv2.dft(padded, nonzeroRows=h)
-
-
-def _correlate(prepared: dict[str, Any], re_t: np.ndarray, im_t: np.ndarray) -> np.ndarray:
-    """``TM_CCORR`` of the real plus that of the imaginary parts, ``(H - h + 1, W - w + 1)``.
-
-    By DFT, with the two products summed before one inverse transform (5 real DFTs where two
-    ``cv2.matchTemplate`` calls take 6 and re-tile the image); the search image's spectra are
-    kept in ``prepared`` so that the many templates of a heading search pay for them once. A
-    circular correlation of length >= H is exact over the valid positions (no wrap-around).
-    """
-    re_s, im_s = prepared["re"], prepared["im"]
-    big_h, big_w = re_s.shape
-    spectra = prepared.get("spectra")
-    if spectra is None:
-        shape = (_dft_size(big_h), _dft_size(big_w))
-        spectra = prepared["spectra"] = (_spectrum(re_s, shape), _spectrum(im_s, shape))
-    f_re, f_im = spectra
-    shape = f_re.shape
-    h, w = re_t.shape
-    prod = cv2.mulSpectrums(f_re, _spectrum(re_t, shape), 0, conjB=True)
-    prod += cv2.mulSpectrums(f_im, _spectrum(im_t, shape), 0, conjB=True)
-    out_h, out_w = big_h - h + 1, big_w - w + 1
-    flags = cv2.DFT_INVERSE | cv2.DFT_REAL_OUTPUT | cv2.DFT_SCALE
-    return cv2.dft(prod, flags=flags, nonzeroRows=out_h)[:out_h, :out_w]
-
-
-def _box_sums(ii: np.ndarray, h: int, w: int) -> np.ndarray:
-    """Sums over every ``h x w`` window of the image whose integral image is ``ii``."""
-    return ii[h:, w:] - ii[:-h, w:] - ii[h:, :-w] + ii[:-h, :-w]
 
 
 class GradientOrientationMatcher(Algorithm):
@@ -186,7 +124,7 @@ class GradientOrientationMatcher(Algorithm):
         """:meth:`match` against a search image already turned into a field by :meth:`prepare`."""
         t0 = time.perf_counter() if t0 is None else t0
         who = f"matcher {self.registry_name!r}"
-        re_s, im_s, ii = prepared["re"], prepared["im"], prepared["ii"]
+        re_s, ii = prepared["re"], prepared["ii"]
         t, _, m = _check_inputs(who, template, np.empty(re_s.shape, np.uint8), mask)
 
         def invalid(reason: str) -> MatchResult:
@@ -204,10 +142,15 @@ class GradientOrientationMatcher(Algorithm):
             )
         surface = _correlate(prepared, re_t, im_t)
         h, w = t.shape
-        den = np.sqrt(np.maximum(_box_sums(ii, h, w), 0.0) * t_energy).astype(np.float32)
+        # In place, in float32 once the window sums (float64: exact differences) are taken.
+        den = _box_sums(ii, h, w).astype(np.float32)
+        np.maximum(den, 0.0, out=den)
+        den *= np.float32(t_energy)
+        np.sqrt(den, out=den)
         floor = np.float32(1e-6 * math.sqrt(t_energy * s_energy / n_s * h * w) + _EPS)
-        surface = surface / np.maximum(den, floor)
-        st = _peak_stats(surface, None, int(self.exclude_radius))
+        np.maximum(den, floor, out=den)
+        surface /= den
+        st = _peak_stats(surface, int(self.exclude_radius))
         psr = st["psr"]
         sigma = math.hypot(
             self.sigma_scale_px * max(psr, 1e-3) ** -self.sigma_power, self.sigma_floor_px
