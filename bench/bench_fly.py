@@ -2,10 +2,13 @@
 
     python bench/bench_fly.py                   # speed on 300 synthetic frames (about a minute)
     python bench/bench_fly.py --memory 10000    # RSS every 1,000 frames of a 10,000-frame flight
+    python bench/bench_fly.py --heading-prior-std 30   # heading priors off by 30 deg std: the
+                                                       # fixes search headings while unsure
 
 Speed runs on one core (OpenCV threads = 1) over frames rendered beforehand, so that the
 synthetic renderer is not counted. Machines here are shared and noisy: the figure to compare is
 the ratio to ``cv2.matchTemplate`` of a 72x90 template in a 400x400 window timed in the same run.
+Column ``searched`` counts the frames whose fix searched headings (``search_evals`` > 1).
 """
 
 from __future__ import annotations
@@ -52,31 +55,39 @@ def make_nav(pipeline: str, vo: str, particles: int) -> Navigator:
 
 
 def speed(args) -> None:
-    flight = render_flight(seed=args.seed, preset="default", n_frames=args.frames)
+    extra = (
+        {} if args.heading_prior_std is None else {"heading_prior_std_deg": args.heading_prior_std}
+    )
+    flight = render_flight(seed=args.seed, preset="default", n_frames=args.frames, **extra)
     ref = flight.reference
     frames = list(flight)  # rendered now, so the loop below times navigation only
     h, w = frames[0].image.shape[:2]
     ref_ms = reference_op_ms()
     print(f"{len(frames)} frames {w}x{h}, reference {ref.image.shape[1]}x{ref.image.shape[0]}")
     print(f"reference op cv2.matchTemplate 72x90 in 400x400: {ref_ms:.3f} ms")
-    hdr = f"{'vo':<5} {'pipeline':<20} {'frames/s':>9} {'x25Hz':>6} {'ms/frame':>9} {'/ref':>6}  stages (ms/frame)"
+    hdr = (
+        f"{'vo':<5} {'pipeline':<22} {'frames/s':>9} {'x25Hz':>6} {'ms/frame':>9} {'/ref':>6} "
+        f"{'searched':>8}  stages (ms/frame)"
+    )
     print(hdr)
     for vo in args.vo.split(","):
         for pipeline in args.pipelines.split(","):
             nav = make_nav(pipeline, vo, args.particles)
             log = FlightLog()
+            searched = 0
             t0 = time.perf_counter()
             for step in nav.run(frames, reference=ref, rng=np.random.default_rng(0)):
                 if log.start is None:
                     log.start = nav.start_
                 log.add(step)
+                searched += int(step.fix.extras.get("search_evals", 1) > 1)
             wall = time.perf_counter() - t0
             ms = wall / len(frames) * 1e3
             stages = " ".join(f"{k}={v / len(frames):.2f}" for k, v in sorted(log.stage_ms.items()))
             fps = len(frames) / wall
             print(
-                f"{vo:<5} {pipeline:<20} {fps:9.1f} {fps / CAMERA_HZ:6.2f} {ms:9.2f} "
-                f"{ms / ref_ms:6.1f}  {stages}"
+                f"{vo:<5} {pipeline:<22} {fps:9.1f} {fps / CAMERA_HZ:6.2f} {ms:9.2f} "
+                f"{ms / ref_ms:6.1f} {searched:8d}  {stages}"
             )
 
 
@@ -108,6 +119,9 @@ def main() -> None:
     ap.add_argument("--pipelines", default="none+canny+ncc,average+mlp-lut+ncc")
     ap.add_argument("--vo", default="orb,klt")
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument(
+        "--heading-prior-std", type=float, default=None, help="heading prior noise (deg std)"
+    )
     ap.add_argument("--memory", type=int, default=0, help="frames of the memory run (0: skip)")
     args = ap.parse_args()
     cv2.setNumThreads(1)
