@@ -53,6 +53,12 @@ class NavigatorConfig:
     """Velocity uncertainty (m/s per axis) while coasting: the k-th coasted frame adds
     ``k (coast_sigma_mps dt)^2`` to the displacement's variance, so that the summed variance
     grows like a velocity error, linearly in the time since VO was last valid."""
+    coast_wind_ratio: float = 0.5
+    """Wind speed, as a share of the last valid ground speed, that a coasted displacement
+    allows for at 1 sigma: after turning by ``a`` since the last valid VO the ground speed may
+    be off by ``2 sin(a/2)`` times that wind (all of it after a U-turn at the default). A
+    constant-airspeed turn changes the ground velocity by the wind's rotation, not only by the
+    airspeed's."""
     coast_heading_sigma_dps: float = 2.0
     """Heading uncertainty growth (deg/s) while VO cannot measure the rotation (a strip turn)."""
     gate_chi2: float | None = CHI2_2DOF_999
@@ -78,7 +84,13 @@ class NavigatorConfig:
             v = getattr(self, key)
             if not (math.isfinite(v) and v > 0):
                 raise ConfigError(f"navigator: {key} must be positive, got {v}")
-        for key in ("window_margin", "scale_sigma", "coast_sigma_mps", "coast_heading_sigma_dps"):
+        for key in (
+            "window_margin",
+            "scale_sigma",
+            "coast_sigma_mps",
+            "coast_wind_ratio",
+            "coast_heading_sigma_dps",
+        ):
             v = getattr(self, key)
             if not (math.isfinite(v) and v >= 0):
                 raise ConfigError(f"navigator: {key} must be >= 0, got {v}")

@@ -111,22 +111,50 @@ def _score(m: Measurement) -> float:
     return float(m.confidence) if m.valid and np.isfinite(m.confidence) else -np.inf
 
 
+def turn_vector(d: np.ndarray, turn_deg: float) -> np.ndarray:
+    """``(east, north)`` vector ``d`` turned clockwise by ``turn_deg`` (headings' sense)."""
+    t = math.radians(turn_deg)
+    c, s = math.cos(t), math.sin(t)
+    return np.array([c * d[0] + s * d[1], -s * d[0] + c * d[1]])
+
+
+Candidate = tuple[np.ndarray, float]
+"""An unconfirmed whole-reference fix: its position and the heading it found (NaN: none)."""
+
+
 def confirm(
-    fix: Measurement, candidate: np.ndarray | None, vo: Measurement | None
-) -> tuple[Measurement, np.ndarray | None]:
+    fix: Measurement,
+    candidate: Candidate | None,
+    vo: Measurement | None,
+    vo_heading_deg: float = math.nan,
+) -> tuple[Measurement, Candidate | None]:
     """A whole-reference fix re-seeds the filter only when the previous frame's one, moved
-    by this frame's VO displacement, agrees with it: a lone false match must not win."""
+    by this frame's VO displacement, agrees with it: a lone false match must not win.
+
+    VO's displacement was turned into map axes with the state's heading ``vo_heading_deg``;
+    when the previous fix found a heading of its own, the displacement is turned with that one
+    instead. A lost state's heading is often what is wrong (it drifted through a strip turn),
+    and two true fixes agree in the frame of the heading they found, where a false pair does
+    not."""
     if fix.status != "relocalised":
         return fix, candidate
     if candidate is not None:
-        moved = vo.position if vo is not None and vo.valid else np.zeros(2)
-        spread = 0.0
-        if vo is not None and vo.valid and vo.covariance is not None:
-            spread = float(np.sqrt(max(np.trace(vo.covariance), 0.0)))
-        if np.linalg.norm(fix.position - (candidate + moved)) <= max(10.0, 3 * spread):
-            return fix, None
+        position, cand_heading = candidate
+        # Only a displacement VO measured links the two fixes: a coasted one is a guess whose
+        # wide covariance would let any two false matches agree (seen on Seneca at the turns).
+        if vo is not None and vo.valid and not vo.source.endswith(":coast"):
+            moved = vo.position
+            if math.isfinite(cand_heading) and math.isfinite(vo_heading_deg):
+                moved = turn_vector(moved, cand_heading - vo_heading_deg)
+            spread = 0.0
+            if vo.covariance is not None:
+                spread = float(np.sqrt(max(np.trace(vo.covariance), 0.0)))
+            if np.linalg.norm(fix.position - (position + moved)) <= max(10.0, 3 * spread):
+                return fix, None
     unconfirmed = fix.with_(
         valid=False,
         reason="unconfirmed whole-reference fix: waiting for the next frame to agree",
     )
-    return unconfirmed, fix.position.copy()
+    found = fix.extras.get("heading_deg") if fix.extras.get("heading_measured") else None
+    heading = float(found) if found is not None and np.isfinite(found) else math.nan
+    return unconfirmed, (fix.position.copy(), heading)

@@ -23,7 +23,7 @@ from mlauvv.framework.core.types import Flight, Frame, Measurement, ReferenceMap
 from mlauvv.framework.evaluation.pipeline import Pipeline
 from mlauvv.framework.navigation.choosers import FixedChooser, PipelineChooser, SelectorChooser
 from mlauvv.framework.navigation.config import NavigatorConfig
-from mlauvv.framework.navigation.fixes import confirm, request_fix, with_heading
+from mlauvv.framework.navigation.fixes import Candidate, confirm, request_fix, with_heading
 from mlauvv.framework.navigation.gating import (
     CHI2_2DOF_999,
     GATE_PREFIX,
@@ -134,7 +134,8 @@ class Navigator:
         track = TrackHeading(0.0)
         last_vo: tuple[Measurement, float, float] | None = None
         coasted = misses = n = 0
-        candidate: np.ndarray | None = None
+        candidate: Candidate | None = None
+        h_before = heading.mean
         for frame in flight:
             faults: list[Fault] = []
             stage: dict[str, float] = {}
@@ -150,6 +151,7 @@ class Navigator:
                 track = TrackHeading(cfg.track_baseline * min(w, h))
             else:
                 dt = frame.timestamp - prev.timestamp
+                h_before = heading.mean
                 vo_meas = self._vo(prev, frame, heading, faults, stage)
                 if vo_meas.valid:
                     last_vo, coasted = (vo_meas, heading.mean, dt), 0
@@ -157,7 +159,7 @@ class Navigator:
                 elif last_vo is not None and coasted < cfg.coast_frames:
                     coasted += 1
                     vo_raw = vo_meas
-                    vo_meas = self._coast(last_vo, heading.mean, dt, coasted, vo_raw.reason)
+                    vo_meas = self._coast(last_vo, h_before, heading, dt, coasted, vo_raw.reason)
                 if vo_raw is not None or not vo_meas.valid:
                     track.restart()  # the chain of VO between fixes is broken
                 self._timed(stage, "predict", self.fuser.predict, vo_meas)
@@ -210,7 +212,7 @@ class Navigator:
                 heading,
             )
             if lost is not None:
-                fix, candidate = confirm(fix, candidate, vo_meas)
+                fix, candidate = confirm(fix, candidate, vo_meas, h_before)
             else:
                 candidate = None
             fix = innovation_gate(fix, prediction, predicted.covariance, cfg.gate_chi2)
@@ -279,25 +281,53 @@ class Navigator:
         return meas
 
     def _coast(
-        self, last: tuple[Measurement, float, float], heading: float, dt: float, k: int, why: str
+        self,
+        last: tuple[Measurement, float, float],
+        h_before: float,
+        heading: HeadingState,
+        dt: float,
+        k: int,
+        why: str,
     ) -> Measurement:
-        """The last valid displacement, turned by the heading state's change since it and scaled
-        by the frame interval, less certain with every coasted frame ``k`` (see
-        :attr:`NavigatorConfig.coast_sigma_mps`)."""
+        """The last valid displacement carried over a VO gap (constant speed, constant turn
+        rate): scaled by the frame interval and laid along the chord of the turn the heading
+        state made over this interval (``h_before`` to ``heading.mean``): pointing at the mean
+        heading, shortened by ``sinc`` of half the turn (a U-turn's chord is 2/pi of its arc).
+
+        Less certain with every coasted frame ``k`` (:attr:`NavigatorConfig.coast_sigma_mps`),
+        across the chord by the heading's own sigma, and along it by how much a wind may change
+        the ground speed after the turn since the last valid VO (see
+        :attr:`NavigatorConfig.coast_wind_ratio`): at a strip turn a fixed wing flies back
+        into or with the wind, and its ground speed halves or doubles.
+        """
+        cfg = self.config
         meas, last_heading, last_dt = last
-        d = meas.position.copy()
-        turn = float(np.deg2rad(wrap180(heading - last_heading)))
+        turn_here = wrap180(heading.mean - h_before)
+        mid = h_before + turn_here / 2.0
+        turn = float(np.deg2rad(wrap180(mid - last_heading)))
         # Headings turn clockwise from north: rotate (east, north) by -turn in math sense.
         c, s = np.cos(turn), np.sin(turn)
+        d = meas.position.copy()
         d = np.array([c * d[0] + s * d[1], -s * d[0] + c * d[1]])
         if np.isfinite(dt) and np.isfinite(last_dt) and dt > 0 and last_dt > 0:
             d = d * (dt / last_dt)
+        half = np.deg2rad(turn_here) / 2.0
+        d = d * (np.sin(half) / half if abs(half) > 1e-9 else 1.0)
         base = meas.covariance if meas.covariance is not None else np.zeros((2, 2))
         step = dt if np.isfinite(dt) and dt > 0 else 1.0
-        grow = k * (self.config.coast_sigma_mps * step) ** 2
+        cov = base + np.eye(2) * k * (cfg.coast_sigma_mps * step) ** 2
+        length = float(np.hypot(*d))
+        if length > 0:
+            u = d / length
+            across = np.array([-u[1], u[0]])
+            s_head = np.deg2rad(min(heading.sigma, 90.0))
+            since = np.deg2rad(wrap180(heading.mean - last_heading))
+            s_along = length * cfg.coast_wind_ratio * 2.0 * abs(np.sin(since / 2.0))
+            cov = cov + (length * s_head) ** 2 * np.outer(across, across)
+            cov = cov + s_along**2 * np.outer(u, u)
         return Measurement(
             position=d,
-            covariance=base + np.eye(2) * grow,
+            covariance=cov,
             confidence=float("nan"),
             valid=True,
             reason=f"coasting {k}: last valid displacement turned {np.rad2deg(turn):+.1f} deg "
