@@ -1,16 +1,20 @@
-"""Selection over cheap and robust pipelines, leave-one-flight-out, with pre-match context features.
+"""Per-frame selection on flights it has not seen: leave-one-flight-out, inner CV by flight.
 
-Run: ``python bench/bench_cheap_robust.py --seeds 1 2 3 4 5 6 [--frames 120] [--stride 5]
-[--out DIR] [--candidates none+canny+ncc gauss+canny+ncc gauss+none+gradorient none+none+sift]``.
+Run: ``python bench/bench_cheap_robust.py --set dev|held [--out DIR] [--frames 120]
+[--naip-frames 40] [--candidates ...] [--criteria error=1 error=1,time_ms=1 ...]``.
 
-For each seed the synthetic flight is rendered once; the performance table of ``--candidates``
-(pipelines already in ``DIR/t<seed>.csv`` are reused, the rest evaluated and appended), the image
-features (``stats8+lock``) and the context features (:mod:`mlauvv.framework.evaluation.prematch`,
-at the same prior the evaluation used) come from the same ``Flight``. Then leave-one-flight-out:
-each flight is judged by selectors trained on the other flights only, for ``--criteria`` (error
-only, and with time weights), feature sets with and without the context columns; prints
-accumulated error against the single best (chosen on the training flights) and the combined
-cost against every fixed candidate.
+Flights (``--set``): ``dev`` = synthetic seeds 1-6 and flights rendered over the NAIP pair
+(both year directions, 600 and 1000 m) with seeds 3-4, for choices; ``held`` = synthetic
+seeds 30-35 and NAIP seeds 30-33, for the final figures only. Each flight's performance table
+of ``--candidates`` (pipelines already in ``DIR/<flight>.csv`` are reused), its image features
+(``stats8+lock``) and its context features (:mod:`mlauvv.framework.evaluation.prematch`, at
+the prior the evaluation used) come from one ``Flight``. Then each flight is judged by
+selectors trained on the other flights only; ``lock-rf`` and ``regression-rf`` choose their
+hyperparameters by inner cross-validation over the training flights
+(:func:`mlauvv.selectors.multiflight.choices_by_flight`). Printed per criteria and feature set:
+accumulated error (an invalid fix charged the table's worst error) against the single best
+(chosen per fold on the training flights) and against the best fixed pipeline in hindsight,
+and the mean criteria cost against every fixed pipeline.
 """
 
 from __future__ import annotations
@@ -31,8 +35,23 @@ from mlauvv.framework.evaluation.prematch import PrematchFeatures
 from mlauvv.selectors.featuretable import compute_feature_table
 from mlauvv.selectors.targets import Criteria, SelectionData
 
-CANDIDATES = ["none+canny+ncc", "gauss+canny+ncc", "gauss+none+gradorient", "none+none+sift"]
-SELECTORS = ["pairwise-rf", "regression-rf", "knn", "auto"]
+# Chosen on the dev flights (docs/selection-flights.md): two blur variants of the robust
+# matcher, whose failures differ, and two cheaper chains right where the robust one slips.
+CANDIDATES = [
+    "average+none+gradorient",
+    "gauss+none+gradorient",
+    "none+none+phase",
+    "none+sobel+ncc",
+]
+SELECTORS = ["lock-rf", "regression-rf", "pairwise-rf", "single-best", "oracle"]
+GRIDS = {
+    "lock-rf": [{"min_samples_leaf": m, "tune": False} for m in (2, 8, 24)],
+    "regression-rf": [{"target": t, "tune": False} for t in ("log", "raw")],
+}
+SETS = {
+    "dev": ([1, 2, 3, 4, 5, 6], [3, 4]),
+    "held": ([30, 31, 32, 33, 34, 35], [30, 31, 32, 33]),
+}
 
 
 def _frame(table: PerformanceTable) -> pd.DataFrame:
@@ -58,12 +77,23 @@ def naip(name: str, frames: int):
     return fl, [r.index for r in fl.records], footprint_window_m(fl)
 
 
+def flight_names(which: str) -> list[str]:
+    synth, naip_seeds = SETS[which]
+    names = [f"t{s}" for s in synth]
+    for s in naip_seeds:
+        for alt in (600, 1000):
+            names += [f"naip-2010-2020-a{alt}-s{s}", f"naip-2020-2010-a{alt}-s{s}"]
+    return names
+
+
 def tables(name: str, make, seed: int, out: Path, cands: list[str]) -> tuple[Path, Path]:
     """``(performance csv, features csv)`` of one flight, evaluating only what is missing."""
     tp, fp = out / f"{name}.csv", out / f"{name}.ctx.features.csv"
     have = _frame(PerformanceTable.load_csv(tp)) if tp.is_file() else None
     missing = [c for c in cands if have is None or c not in set(have["pipeline"])]
-    if not missing and fp.is_file():
+    ctx = PrematchFeatures()
+    stale = fp.is_file() and not set(ctx.feature_names) <= set(pd.read_csv(fp, nrows=0).columns)
+    if not missing and fp.is_file() and not stale:
         return tp, fp
     fl, wanted, window = make()
     if have is not None:
@@ -75,9 +105,8 @@ def tables(name: str, make, seed: int, out: Path, cands: list[str]) -> tuple[Pat
         df = _frame(new) if have is None else pd.concat([have, _frame(new)], ignore_index=True)
         PerformanceTable.from_rows(df.to_dict("records")).sorted().save_csv(tp)
         print(f"{name}: evaluated {missing} on {len(wanted)} frames, window {window:.0f} m")
-    if not fp.is_file():
+    if not fp.is_file() or stale:
         img = compute_feature_table(fl, spec="stats8+lock", frames=wanted)
-        ctx = PrematchFeatures()
         rows = []
         for f in wanted:
             frame = fl[pos[f]]
@@ -98,47 +127,58 @@ def load(tp: Path, fp: Path, crit: str, cands: list[str], context: bool) -> Sele
     return SelectionData.from_table(perf, Criteria.parse(crit)).with_features(feats)
 
 
-def lofo(paths, names, crit: str, cands: list[str], context: bool) -> None:
-    from mlauvv.selectors.foldeval import evaluate_scenario
+def lofo(paths, names, crit: str, cands: list[str], context: bool, selectors: list[str]) -> None:
+    from mlauvv.selectors.multiflight import choices_by_flight
     from mlauvv.selectors.scenario import flights_scenario
 
-    datas = [load(tp, fp, crit, cands, context) for tp, fp in paths]
-    scen = flights_scenario(datas, names)
-    rep = evaluate_scenario(scen, [*SELECTORS, "single-best", "oracle"])
-    err, cost = rep.fixed_extras["error_m"], rep.fixed
-    sbs = next(s for s in rep.scores if s.selector == "single-best")
+    scen = flights_scenario([load(tp, fp, crit, cands, context) for tp, fp in paths], names)
+    err, cost, rows = scen.extras["error_m"], scen.cost, np.arange(len(scen))
+    fixed_err, fixed_cost = err.sum(axis=0), cost.mean(axis=0)
+    best_fixed_err, best_fixed_cost = float(fixed_err.min()), float(fixed_cost.min())
+    res = {}
+    for sel in selectors:
+        ch, used = choices_by_flight(sel, scen, grid=GRIDS.get(sel))
+        res[sel] = (float(err[rows, ch].sum()), float(cost[rows, ch].mean()), ch, used)
+    sbs_err = res["single-best"][0] if "single-best" in res else best_fixed_err
     feats = "stats8+lock+ctx" if context else "stats8+lock"
     print(f"\n== LOFO {len(names)} flights, {len(scen)} frames, features {feats}, criteria {crit}")
-    print("  fixed: " + "  ".join(f"{p} err {err[p]:.0f} m cost {cost[p]:.2f}" for p in cost))
-    print(f"  single-best (chosen per fold on training flights): err {sbs.extras['error_m']:.0f} m"
-          f" cost {sbs.cost:.2f}; VBS cost {rep.vbs_cost:.2f}")  # fmt: skip
-    best_fixed = min(cost.values())
-    for sc in rep.scores:
-        e = sc.extras["error_m"]
-        print(f"  {sc.selector:<14} err {e:8.0f} m ({e / sbs.extras['error_m']:.3f} x SBS)"
-              f"  cost {sc.cost:8.3f} ({sc.cost / best_fixed:.3f} x best fixed,"
-              f" {'<' if sc.cost < best_fixed else '>='} all fixed)  gap {sc.closed_gap:6.3f}")  # fmt: skip
+    print("  fixed: " + "  ".join(f"{p} err {e:.0f} m cost {c:.2f}"
+                                  for p, e, c in zip(scen.algorithms, fixed_err, fixed_cost,
+                                                     strict=True)))  # fmt: skip
+    for sel, (e, c, ch, used) in res.items():
+        n = np.bincount(ch, minlength=len(scen.algorithms))
+        picked = sorted({", ".join(f"{k}={v}" for k, v in u.items() if k != "tune") for u in used})
+        tuned = f"  inner-CV picks {picked}" if sel in GRIDS else ""
+        print(f"  {sel:<14} err {e:8.0f} m ({e / sbs_err:.3f} x SBS, {e / best_fixed_err:.3f} x"
+              f" best fixed)  cost {c:8.3f} ({c / best_fixed_cost:.3f} x best fixed,"
+              f" {'<' if c < best_fixed_cost else '>='} all fixed)  choices {n.tolist()}{tuned}")  # fmt: skip
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--seeds", type=int, nargs="*", default=[1, 2, 3, 4, 5, 6])
+    ap.add_argument("--set", choices=sorted(SETS), default="dev")
     ap.add_argument("--frames", type=int, default=120)
     ap.add_argument("--stride", type=int, default=5)
-    ap.add_argument("--out", type=Path, default=Path("selection-bench"))
-    ap.add_argument("--naip", nargs="*", default=[], help="naip-2010-2020-a600-s1 ...")
     ap.add_argument("--naip-frames", type=int, default=40)
+    ap.add_argument("--out", type=Path, default=Path("selection-bench"))
     ap.add_argument("--candidates", nargs="+", default=CANDIDATES)
+    ap.add_argument("--selectors", nargs="+", default=SELECTORS)
     ap.add_argument("--criteria", nargs="+", default=["error=1", "error=1,time_ms=1"])
+    ap.add_argument("--context", choices=["both", "on", "off"], default="both")
     args = ap.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
-    flights = {f"t{s}": (s, partial(synthetic, s, args.frames, args.stride)) for s in args.seeds}
-    for nm in args.naip:
-        flights[nm] = (int(nm.rsplit("-s", 1)[1]), partial(naip, nm, args.naip_frames))
-    paths = [tables(nm, mk, sd, args.out, args.candidates) for nm, (sd, mk) in flights.items()]
+    names = flight_names(args.set)
+    paths = []
+    for nm in names:
+        if nm.startswith("t"):
+            seed, make = int(nm[1:]), partial(synthetic, int(nm[1:]), args.frames, args.stride)
+        else:
+            seed, make = int(nm.rsplit("-s", 1)[1]), partial(naip, nm, args.naip_frames)
+        paths.append(tables(nm, make, seed, args.out, args.candidates))
+    ctx = {"both": (False, True), "on": (True,), "off": (False,)}[args.context]
     for crit in args.criteria:
-        for context in (False, True):
-            lofo(paths, list(flights), crit, args.candidates, context)
+        for context in ctx:
+            lofo(paths, names, crit, sorted(args.candidates), context, args.selectors)
 
 
 if __name__ == "__main__":

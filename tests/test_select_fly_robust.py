@@ -98,6 +98,28 @@ def test_prematch_context_is_finite_and_neutral_on_a_constant_frame():
     flat = Frame(f0.record, np.full_like(f0.gray, 128))
     v = ctx.extract_frame(flat, fl.reference, np.asarray(f0.position, dtype=float))
     assert v[0] == 0.0 and v[1] == 0.0 and v[2] == 1.0
+    assert v[5] == 0.0 and v[6] == 0.0  # no orientation to compare, no gradient energy
+
+
+def test_prematch_orientation_cue_compares_edge_directions():
+    from mlauvv.framework.evaluation.prematch import _correlation, _orientation_histogram
+
+    ramp = (np.arange(64) // 4 % 2 * 200 + 20).astype(np.float32)
+    vertical = np.tile(ramp, (64, 1))  # edges along y: gradients along x
+    diag = np.add.outer(np.arange(64), np.arange(64)) // 6 % 2 * 200.0 + 20.0
+    h_v, e_v = _orientation_histogram(vertical, None)
+    h_h, _ = _orientation_histogram(np.ascontiguousarray(vertical.T), None)
+    h_d, _ = _orientation_histogram(diag.astype(np.float32), None)
+    assert _correlation(h_v, h_v) == pytest.approx(1.0)
+    assert _correlation(h_v, h_h) < 0.0 and _correlation(h_v, h_d) < 0.5
+    assert e_v > 0.0
+    flat, e0 = _orientation_histogram(np.full((16, 16), 9.0, np.float32), None)
+    assert e0 == 0.0 and _correlation(flat, h_v) == 0.0  # no direction: no agreement claimed
+    # A mask keeps only the footprint's inside (one ring less than the mask).
+    mask = np.zeros((64, 64), bool)
+    mask[:, :32] = True
+    h_m, _ = _orientation_histogram(vertical, mask)
+    assert h_m.sum() < h_v.sum() and _correlation(h_m, h_v) == pytest.approx(1.0, abs=1e-6)
 
 
 def test_prematch_bad_params_are_config_errors():

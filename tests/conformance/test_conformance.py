@@ -23,6 +23,7 @@ BUILTINS = {
         "pairwise-rf",
         "regression-rf",
         "knn",
+        "lock-rf",
         "auto",
     },
     "fusers": {"nextpf", "pf-gauss", "kalman", "vo-only"},

@@ -7,8 +7,9 @@ whole flights.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import replace
+from typing import Any
 
 import numpy as np
 
@@ -78,3 +79,79 @@ def split_flights(
     held = set(rng.permutation(names)[:n_val].tolist())
     is_val = np.array([g in held for g in groups])
     return np.flatnonzero(~is_val), np.flatnonzero(is_val)
+
+
+def inner_flight_folds(groups: np.ndarray, n_folds: int) -> np.ndarray:
+    """``(n,)`` inner fold of each row: the flights (sorted by name) dealt round-robin into
+    ``min(n_folds, n_flights)`` folds, so a flight's frames are always in one fold."""
+    if n_folds < 2:
+        raise ConfigError(f"inner folds: need at least 2, got {n_folds}")
+    names = sorted(set(np.asarray(groups).tolist()))
+    if len(names) < 2:
+        raise DataError(f"inner folds by flight: need at least 2 flights, got {len(names)}")
+    fold_of = {nm: i % min(n_folds, len(names)) for i, nm in enumerate(names)}
+    return np.array([fold_of[g] for g in np.asarray(groups).tolist()], dtype=np.int64)
+
+
+def _choose(name: str, scen: Any, tr: np.ndarray, te: np.ndarray, params: Mapping[str, Any],
+            regs: Any) -> np.ndarray:  # fmt: skip
+    from mlauvv.selectors.foldeval import fit_on, impute, predict_columns
+
+    Xtr, Xte = impute(scen.X[tr], scen.X[te])
+    sel = fit_on(name, scen, tr, Xtr, params=params, regs=regs)
+    return predict_columns(sel, scen, te, Xte)
+
+
+def tune_by_flight(
+    name: str,
+    scen: Any,
+    rows: np.ndarray,
+    grid: Sequence[Mapping[str, Any]],
+    *,
+    n_folds: int = 4,
+    regs: Any = None,
+) -> dict[str, Any]:
+    """The ``grid`` entry whose inner-by-flight choices on ``rows`` cost least on average.
+
+    ``scen`` is a flights scenario (:func:`mlauvv.selectors.scenario.flights_scenario`, one fold
+    per flight); only ``rows`` (the outer training flights) are ever fitted on or judged, each
+    inner fold by a selector fitted on the other inner folds. Ties: the first entry.
+    """
+    if not grid:
+        raise ConfigError(f"tune {name}: empty grid")
+    rows = np.asarray(rows, dtype=np.int64)
+    inner = inner_flight_folds(scen.folds[rows], n_folds)
+    best: tuple[float, dict[str, Any]] | None = None
+    for g in grid:
+        charged = np.empty(rows.size)
+        for f in np.unique(inner):
+            tr, te = rows[inner != f], rows[inner == f]
+            cols = _choose(name, scen, tr, te, g, regs)
+            charged[inner == f] = scen.cost[te, cols]
+        score = float(charged.mean())
+        if best is None or score < best[0] - 1e-12:
+            best = (score, dict(g))
+    assert best is not None
+    return best[1]
+
+
+def choices_by_flight(
+    name: str,
+    scen: Any,
+    *,
+    grid: Sequence[Mapping[str, Any]] | None = None,
+    n_folds: int = 4,
+    regs: Any = None,
+) -> tuple[np.ndarray, list[dict[str, Any]]]:
+    """Leave-one-flight-out choices ``(n,)`` (column indices) of selector ``name``, and the
+    parameters each outer fold used: with ``grid``, chosen by :func:`tune_by_flight` on that
+    fold's training flights only; the held-out flight is never seen before it is judged."""
+    folds = np.asarray(scen.folds)
+    out = np.empty(folds.size, dtype=np.int64)
+    used = []
+    for f in np.unique(folds):
+        tr, te = np.flatnonzero(folds != f), np.flatnonzero(folds == f)
+        params = tune_by_flight(name, scen, tr, grid, n_folds=n_folds, regs=regs) if grid else {}
+        out[te] = _choose(name, scen, tr, te, params, regs)
+        used.append(params)
+    return out, used

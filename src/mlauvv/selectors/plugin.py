@@ -62,6 +62,12 @@ def mlauvv_register(registrar) -> None:
     )
     registrar.add(
         "selectors",
+        "lock-rf",
+        "mlauvv.selectors.lockcost:LockCostSelector",
+        "per-candidate lock-on classifiers, least expected cost (bimodal per-frame costs)",
+    )
+    registrar.add(
+        "selectors",
         "auto",
         "mlauvv.selectors.auto:AutoSelector",
         "picks the approach per scenario by out-of-sample cost on the training data",

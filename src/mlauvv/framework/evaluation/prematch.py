@@ -23,7 +23,13 @@ Features (names prefixed ``ctx_``):
   (near 1: repetitive or ambiguous map);
 * ``ctx_gsd_m``: the frame's GSD from its altitude prior (metres a pixel);
 * ``ctx_footprint``: the north-up frame's footprint side over the search window's side (a
-  footprint that fills the window leaves the match little room).
+  footprint that fills the window leaves the match little room);
+* ``ctx_orient_corr``: correlation (-1..1) of the magnitude-weighted gradient-orientation
+  histograms (8 bins over 0..180 degrees) of the coarse north-up frame and of the coarse
+  window -- a cross-date hint: ground whose structure changed (new fields, other seasons)
+  points its edges elsewhere than the map does, where an edge or gray matcher loses the lock;
+* ``ctx_energy_ratio``: the frame's mean gradient magnitude over the window's (coarse, both)
+  -- a frame much smoother than its map (haze, another season, blur) has little to lock on.
 """
 
 from __future__ import annotations
@@ -40,7 +46,7 @@ from mlauvv.framework.core.types import Frame, ReferenceMap
 from mlauvv.framework.evaluation.localize import DEFAULT_WINDOW_M, search_window
 from mlauvv.framework.evaluation.warping import frame_priors
 
-_NEUTRAL = (0.0, 0.0, 1.0)  # no usable pre-match: no peak, fully ambiguous
+_NEUTRAL = (0.0, 0.0, 1.0, 0.0, 0.0)  # no usable pre-match: no peak, ambiguous, no structure
 
 
 class PrematchFeatures:
@@ -52,6 +58,8 @@ class PrematchFeatures:
         "ctx_peak_ratio",
         "ctx_gsd_m",
         "ctx_footprint",
+        "ctx_orient_corr",
+        "ctx_energy_ratio",
     ]
 
     def __init__(self, *, factor: int = 8, exclude: int = 2) -> None:
@@ -72,7 +80,7 @@ class PrematchFeatures:
         *,
         window_m: float = DEFAULT_WINDOW_M,
     ) -> np.ndarray:
-        """``(5,)`` float64 context features of ``frame`` at ``prior`` on ``reference``."""
+        """``(7,)`` float64 context features of ``frame`` at ``prior`` on ``reference``."""
         self._check()
         heading, gsd = frame_priors(frame.record)
         x0, y0, x1, y1, side = search_window(reference, prior, window_m)
@@ -87,16 +95,17 @@ class PrematchFeatures:
         tmpl, valid = warp_north_up(small, heading, eff, coarse)
         footprint = max(tmpl.shape) * self.factor / max(side, 1)
         if float(small.std()) < 1.0:  # under one gray level of structure: nothing to match
-            psr, peak, ratio = _NEUTRAL
+            cues = _NEUTRAL
         else:
             # The warp blends the border with the fill value: keep only the footprint's inside.
             valid = cv2.erode(valid.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
-            psr, peak, ratio = self._prematch(tmpl, valid, reference.gray[y0:y1, x0:x1])
-        return np.array([psr, peak, ratio, gsd, footprint], dtype=np.float64)
+            cues = self._prematch(tmpl, valid, reference.gray[y0:y1, x0:x1])
+        psr, peak, ratio, ocorr, eratio = cues
+        return np.array([psr, peak, ratio, gsd, footprint, ocorr, eratio], dtype=np.float64)
 
     def _prematch(
         self, tmpl: np.ndarray, valid: np.ndarray, window: np.ndarray
-    ) -> tuple[float, float, float]:
+    ) -> tuple[float, float, float, float, float]:
         f = self.factor
         win = cv2.resize(window, (max(1, window.shape[1] // f), max(1, window.shape[0] // f)),
                          interpolation=cv2.INTER_AREA)  # fmt: skip
@@ -120,8 +129,35 @@ class PrematchFeatures:
         psr = (peak - float(side.mean())) / sd if sd > 1e-9 else 0.0
         second = float(side.max())
         ratio = second / peak if peak > 1e-6 else 1.0
+        h_t, e_t = _orientation_histogram(t, valid)
+        h_w, e_w = _orientation_histogram(win.astype(np.float32), None)
         return (
             float(min(max(psr, 0.0), 100.0)),
             float(peak),
             float(min(max(ratio, -1.0), 1.0)) if math.isfinite(ratio) else 1.0,
+            _correlation(h_t, h_w),
+            float(min(e_t / e_w, 100.0)) if e_w > 1e-9 else 0.0,
         )
+
+
+def _orientation_histogram(img: np.ndarray, mask: np.ndarray | None) -> tuple[np.ndarray, float]:
+    """8-bin magnitude-weighted orientation histogram (mod 180 deg) and the mean magnitude."""
+    gx = cv2.Sobel(img, cv2.CV_32F, 1, 0, ksize=3)
+    gy = cv2.Sobel(img, cv2.CV_32F, 0, 1, ksize=3)
+    mag, ang = cv2.cartToPolar(gx, gy, angleInDegrees=True)
+    if mask is not None:
+        # Sobel at the footprint's edge sees the fill: drop one more pixel ring.
+        inside = cv2.erode(mask.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
+        mag, ang = mag[inside], ang[inside]
+    mag, ang = mag.ravel(), ang.ravel()
+    if mag.size == 0:
+        return np.zeros(8), 0.0
+    bins = (ang * (8 / 180.0)).astype(np.int64) & 7
+    return np.bincount(bins, weights=mag, minlength=8)[:8], float(mag.mean())
+
+
+def _correlation(a: np.ndarray, b: np.ndarray) -> float:
+    """Pearson correlation of two histograms; 0 when either is flat (no preferred direction)."""
+    a, b = a - a.mean(), b - b.mean()
+    den = float(np.sqrt((a @ a) * (b @ b)))
+    return float(np.clip((a @ b) / den, -1.0, 1.0)) if den > 1e-12 else 0.0
