@@ -1,6 +1,7 @@
 """Fusion against its parts on renders with camera effects: fused / VO, fused / CV and the q sweep.
 
-    python bench/bench_fusion_ratios.py                  # default: about 10 minutes on one core
+    python bench/bench_fusion_ratios.py                  # default: under 10 minutes on one core
+    python bench/bench_fusion_ratios.py --tilt-deg 0.5,3 # the README's table (twice as long)
     python bench/bench_fusion_ratios.py --long           # + NAIP 300 m, 1,443 synthetic frames, 100 q
     python bench/bench_fusion_ratios.py --seeds 1,2 --conditions naip-600 --tilt-deg 6
 
@@ -20,8 +21,8 @@ Conditions (``--conditions``):
 Every render gets the same camera effects, as ``mlauvv flight render`` options (mapped to the
 renderers' config fields by the CLI's own ``camera_options``; each render prints its command):
 ``--roll-deg`` = ``--pitch-deg`` = each of ``--tilt-deg`` (amplitude of the slow attitude
-wander; 0.5 and 3 deg, one run each), ``--altitude-bias`` and ``--altitude-noise`` as a share
-of the altitude (+5 % and 1 %: 3 m and 0.6 m at 60 m, 30 m and 6 m at 600 m),
+wander; default 3 deg, a list runs each), ``--altitude-bias`` and ``--altitude-noise`` as a
+share of the altitude (+5 % and 1 %: 3 m and 0.6 m at 60 m, 30 m and 6 m at 600 m),
 ``--heading-error-deg 3``, ``--motion-blur 3`` (px), ``--noise 4`` (gray levels). These
 levels were fixed before any of the report seeds (20-25) was flown; nothing here is tuned on
 them. Column "tilt" is the mean ground distance between the point below the camera (the
@@ -303,7 +304,7 @@ def main() -> None:
     ap.add_argument("--naip-frames", type=int, default=150)
     ap.add_argument("--n-q", type=int, default=30, help="q values over (0, 3), as sweep-q --n")
     ap.add_argument(
-        "--tilt-deg", default="0.5,3", help="roll and pitch wander amplitudes (deg), one run each"
+        "--tilt-deg", default="3", help="roll and pitch wander amplitudes (deg), one run each"
     )
     ap.add_argument("--altitude-bias-pct", type=float, default=5.0, help="% of the altitude")
     ap.add_argument("--altitude-noise-pct", type=float, default=1.0, help="% of the altitude")
