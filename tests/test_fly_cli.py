@@ -106,3 +106,17 @@ def test_a_flight_without_reference_is_refused_naming_it(tmp_path, capsys):
     assert main(["fly", str(tmp_path / "f")]) == 2
     err = capsys.readouterr().err
     assert "no-reference" in err and "no reference map" in err
+
+
+def test_reasons_without_a_fix_are_counted_by_kind_not_by_their_numbers():
+    from mlauvv.framework.navigation.fly import reason_kind
+
+    a = "footprint 912 x 730 m (turned to 33.5 deg) larger than the window: no fix"
+    b = "footprint 915 x 731 m (turned to 34.1 deg) larger than the window: no fix"
+    assert (
+        reason_kind(a)
+        == reason_kind(b)
+        == "footprint # x # m (turned to # deg) larger than the window"
+    )
+    assert reason_kind("gated: innovation 1.2e3 > 13.8") == "gated"
+    assert reason_kind("too few inliers") == "too few inliers"

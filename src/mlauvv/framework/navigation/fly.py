@@ -6,6 +6,7 @@ Only ``(N, 2)`` float arrays and per-frame scalars are kept (about 100 bytes a f
 
 from __future__ import annotations
 
+import re
 import time
 from collections import Counter
 from collections.abc import Callable, Sequence
@@ -30,6 +31,14 @@ from mlauvv.framework.navigation.navigator import (
     innovation_gate,
     ungate,
 )
+
+_NUMBER = re.compile(r"[-+]?\d+(?:\.\d+)?(?:[eE][-+]?\d+)?")
+
+
+def reason_kind(reason: str) -> str:
+    """The kind of a fix's reason, for counting: its text before the first ':' with numbers
+    as '#', so that 'footprint 912 x 730 m ...' and 'footprint 915 x 731 m ...' are one kind."""
+    return _NUMBER.sub("#", reason.split(":")[0]).strip()
 
 
 @dataclass
@@ -58,7 +67,7 @@ class FlightLog:
         raw = ungate(step.fix)
         self.fix.append(raw.position if raw.valid else nan2)
         if not step.fix.valid:
-            self.invalid_reasons[step.fix.reason.split(":")[0]] += 1
+            self.invalid_reasons[reason_kind(step.fix.reason)] += 1
         prev = self.vo[-1] if self.vo else None
         d = step.vo.position if (step.vo is not None and step.vo.valid) else np.zeros(2)
         # VO alone: dead reckoning from the start; a frame VO could not match adds nothing.
