@@ -2,7 +2,10 @@
 feature costs charged), beside the baselines quoted in issue 12, and the time per scenario.
 
 Run: ``python bench/bench_aslib.py [--data DIR] [--scenarios SAT11-HAND ...]
-[--selectors pairwise-rf ...] [--json OUT]``. ``--data`` defaults to ``$MLAUVV_DATA/aslib`` or
+[--selectors pairwise-rf ...] [--presolve off|on|both] [--json OUT]``. With ``both`` (the
+default) every selector is also reported as ``NAME+presolve``: a static pre-solving schedule
+chosen on the training folds (:mod:`mlauvv.selectors.presolve`) runs before it; the time of a
+selector covers both rows (one set of fits). ``--data`` defaults to ``$MLAUVV_DATA/aslib`` or
 ``../shared/data/aslib``. SBS convention: the best algorithm by mean PAR10 over all instances
 (as the ASlib/LLAMA pages); VBS: each instance's best; closed gap ``(SBS - AS) / (SBS - VBS)``.
 Baseline times are those quoted in the issue for the same machine (2 cores, shared).
@@ -15,6 +18,8 @@ import json
 import os
 import time
 from pathlib import Path
+
+import numpy as np
 
 from mlauvv.selectors.aslib_read import read_scenario
 from mlauvv.selectors.foldeval import evaluate_scenario
@@ -43,6 +48,7 @@ def main() -> None:
     ap.add_argument("--data", type=Path, default=None)
     ap.add_argument("--scenarios", nargs="+", default=SCENARIOS)
     ap.add_argument("--selectors", nargs="+", default=SELECTORS)
+    ap.add_argument("--presolve", choices=["off", "on", "both"], default="both")
     ap.add_argument("--json", type=Path, default=None)
     args = ap.parse_args()
     root = _data_dir(args.data)
@@ -55,7 +61,9 @@ def main() -> None:
         t0 = time.perf_counter()
         scen = read_scenario(folder)
         t_read = time.perf_counter() - t0
-        rep = evaluate_scenario(scen, [*args.selectors, "single-best", "oracle"])
+        rep = evaluate_scenario(
+            scen, [*args.selectors, "single-best", "oracle"], presolve=args.presolve
+        )
         base, best2015, target, (lo, hi) = BASELINES.get(name, ((), float("nan"), 0, (0, 0)))
         print(f"\n== {scen.summary()} (read {t_read:.1f} s)")
         print(f"   SBS {rep.sbs}: PAR10 {rep.sbs_cost:.3f} ({rep.sbs_solved} solved); "
@@ -66,13 +74,25 @@ def main() -> None:
                   f"baseline time {lo}-{hi} s, limit {2 * hi} s")  # fmt: skip
         for s in rep.scores:
             verdict = ""
-            if s.selector in args.selectors and base:
+            if s.selector.removesuffix("+presolve") in args.selectors and base:
                 verdict = "meets target" if s.closed_gap >= target else "misses target"
                 verdict += "; in time" if s.seconds <= 2 * hi else "; over time (wall)"
-            print(f"   {s.selector:<14} PAR10 {s.cost:10.3f}  solved {s.solved:5d}  "
+            print(f"   {s.selector:<23} PAR10 {s.cost:10.3f}  solved {s.solved:5d}  "
                   f"closed gap {s.closed_gap:6.3f}  {s.seconds:6.1f} s wall "
-                  f"{s.cpu_seconds:6.1f} s CPU  {verdict}")  # fmt: skip
-        cpu = sum(s.cpu_seconds for s in rep.scores)
+                  f"{s.cpu_seconds:6.1f} s CPU  schedule {s.schedule:<26} {verdict}")  # fmt: skip
+        best = {}
+        for s in rep.scores:
+            if s.selector.removesuffix("+presolve") in args.selectors:
+                key = s.selector.endswith("+presolve")
+                best[key] = max(best.get(key, -np.inf), s.closed_gap)
+        for s in rep.scores:
+            if s.selector.removesuffix("+presolve") == "auto":
+                b = best[s.selector.endswith("+presolve")]
+                print(f"   {s.selector}: {b - s.closed_gap:.3f} below the best registered "
+                      f"selector {'with' if s.schedules is not None else 'without'} schedules "
+                      f"(target <= 0.02)")  # fmt: skip
+        # Each selector's time counts once (its +presolve row comes from the same fits).
+        cpu = sum(s.cpu_seconds for s in rep.scores if not s.selector.endswith("+presolve"))
         print(f"   scenario total {rep.seconds:.1f} s wall, {cpu:.1f} s CPU (load average "
               f"{os.getloadavg()[0]:.1f} on {os.cpu_count()} cores)")  # fmt: skip
         out[name] = rep.to_dict()

@@ -181,3 +181,22 @@ def test_select_eval_aslib_reports_the_schedule_column_and_saves_and_judges_mode
     assert len(err.strip().splitlines()) == 1
     rc, _, err = _cli(["select-eval", "--aslib", root, "--presolve", "maybe"], capsys)
     assert rc == 2 and "--presolve 'maybe'" in err
+
+
+def test_auto_compares_approaches_on_the_same_inner_folds():
+    from mlauvv.selectors.auto import AutoSelector
+
+    rng = np.random.default_rng(0)
+    X = rng.normal(size=(60, 3))
+    # Algorithm 'a' is cheap where x0 > 0, 'b' elsewhere: a feature any approach can learn.
+    cost = np.where(X[:, :1] > 0, [[1.0, 50.0]], [[50.0, 1.0]])
+    y = np.array(["a", "b"])[cost.argmin(1)]
+    fit = dict(costs=cost, candidates=["a", "b"])
+    sel = AutoSelector(approaches="knn,regression-rf", margin=1e9).fit(X, y, **fit)
+    # An impossible margin keeps the first approach; both were scored on the inner folds.
+    assert sel.chosen_ == "knn" and set(sel.inner_scores_) == {"knn", "regression-rf"}
+    assert sel.oob_choice_.shape == (60,) and sel.inner_scores_["knn"] < 10
+    free = AutoSelector(approaches="knn,regression-rf", margin=-1e9).fit(X, y, **fit)
+    assert free.chosen_ == min(free.inner_scores_, key=free.inner_scores_.get)
+    with pytest.raises(ConfigError, match="inner_folds"):
+        AutoSelector(inner_folds=1).fit(X, y, **fit)

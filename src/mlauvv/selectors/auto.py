@@ -1,10 +1,17 @@
 """``auto``: picks the selection approach per scenario by inner cross-validation (AutoFolio's
 idea, without its configurator).
 
-Each approach in ``approaches`` is fitted on the training data with its own tuning, and scored by
-the mean cost of its out-of-sample choices there (``oob_cost_``: out-of-bag for the forests,
-leave-one-out for k-NN); the cheapest approach is kept as it was fitted. The outer test fold is
-never seen.
+Every approach in ``approaches`` is fitted on the same ``inner_folds`` seeded folds of the
+training data and judged by the cost of its choices on the inner held-out folds: a paired
+comparison, instance by instance. The first approach listed is kept unless another one's
+mean cost is lower by more than ``margin`` paired standard errors (a noisy inner estimate
+should not move the choice away from the default). The chosen approach is then fitted on
+all the training data. Its inner-fold choices are ``oob_choice_`` (what a pre-solving schedule
+is chosen from). The outer test fold is never seen.
+
+Out-of-bag costs are not used to compare approaches: on QBF-2011 the pairwise forests'
+out-of-bag choices showed half the timeouts that inner folds show, which made ``auto`` favour
+the pairwise approach where it was not the better one (SAT11-HAND: 0.660 against 0.693).
 """
 
 from __future__ import annotations
@@ -37,10 +44,14 @@ class AutoSelector(SelectorBase):
     def __init__(
         self,
         *,
-        approaches: str = "pairwise-rf,regression-rf,knn",
+        approaches: str = "regression-rf,pairwise-rf,knn",
+        inner_folds: int = 3,
+        margin: float = 1.0,
         random_state: int | np.random.Generator | None = 0,
     ) -> None:
         self.approaches = approaches
+        self.inner_folds = inner_folds
+        self.margin = margin
         self.random_state = random_state
 
     def _approaches(self) -> list[str]:
@@ -56,12 +67,34 @@ class AutoSelector(SelectorBase):
         c, cand = check_costs(costs, X.shape[0], candidates, "auto")
         seed = resolve_seed(self.random_state)
         names, facts = self._approaches(), _factories()
-        fitted = {}
-        for a in names:
-            fitted[a] = facts[a](random_state=seed).fit(X, y, costs=c, candidates=cand)
-        self.inner_scores_ = {a: float(m.oob_cost_) for a, m in fitted.items()}
-        self.chosen_ = min(names, key=lambda a: self.inner_scores_[a])
-        self.model_ = fitted[self.chosen_]
+        n = X.shape[0]
+        k = int(self.inner_folds)
+        if k < 2:
+            raise ConfigError(f"auto: inner_folds must be >= 2, got {self.inner_folds}")
+        self.inner_scores_: dict[str, float] = {}
+        inner: dict[str, np.ndarray] = {}
+        if len(names) > 1 and n >= 2 * k:
+            from sklearn.model_selection import KFold
+
+            col = {a: j for j, a in enumerate(cand)}
+            for a in names:
+                inner[a] = np.empty(n, dtype=np.int64)
+            for tr, te in KFold(k, shuffle=True, random_state=seed).split(X):
+                for a in names:
+                    m = facts[a](random_state=seed).fit(X[tr], y[tr], costs=c[tr], candidates=cand)
+                    inner[a][te] = [col[str(p)] for p in m.predict(X[te])]
+            paid = {a: c[np.arange(n), inner[a]] for a in names}
+            self.inner_scores_ = {a: float(v.mean()) for a, v in paid.items()}
+            self.chosen_ = names[0]
+            best = min(names, key=lambda a: self.inner_scores_[a])
+            diff = paid[names[0]] - paid[best]
+            se = float(diff.std(ddof=1) / np.sqrt(n)) if n > 1 else 0.0
+            if diff.mean() > self.margin * se:
+                self.chosen_ = best
+        else:
+            self.chosen_ = names[0]
+        self.model_ = facts[self.chosen_](random_state=seed).fit(X, y, costs=c, candidates=cand)
+        self.oob_choice_ = inner.get(self.chosen_, self.model_.oob_choice_)
         self.classes_ = self.model_.classes_
         return self
 

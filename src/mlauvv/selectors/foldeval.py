@@ -179,11 +179,10 @@ def out_of_sample_choices(
     """Column choices for the training ``rows`` that no model trained on them made: the fitted
     selector's out-of-bag ones (``oob_choice_``, over its ``classes_``) where it has them, else
     those of ``inner_folds`` seeded inner folds (one fit each)."""
-    model = getattr(sel, "model_", sel)  # auto: its chosen approach's
-    oob = getattr(model, "oob_choice_", None)
+    oob = getattr(sel, "oob_choice_", None)  # auto: its chosen approach's inner-fold ones
     if oob is not None and len(oob) == len(rows):
         col = {a: j for j, a in enumerate(scen.algorithms)}
-        return np.array([col[str(model.classes_[c])] for c in oob], dtype=np.int64)
+        return np.array([col[str(sel.classes_[c])] for c in oob], dtype=np.int64)
     from sklearn.model_selection import KFold
 
     out = np.empty(len(rows), dtype=np.int64)
