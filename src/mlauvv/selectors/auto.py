@@ -2,11 +2,11 @@
 idea, without its configurator).
 
 Every approach in ``approaches`` is fitted on the same ``inner_folds`` seeded folds of the
-training data and judged by the cost of its choices on the inner held-out folds: a paired
-comparison, instance by instance. The first approach listed is kept unless another one's
+training data (with its default hyperparameters) and judged by the cost of its choices on the
+inner held-out folds: a paired comparison, instance by instance. The first approach listed is kept unless another one's
 mean cost is lower by more than ``margin`` paired standard errors (a noisy inner estimate
-should not move the choice away from the default). The chosen approach is then fitted on
-all the training data. Its inner-fold choices are ``oob_choice_`` (what a pre-solving schedule
+should not move the choice away from the default). The chosen approach is then fitted with
+the same defaults on all the training data (deployed as judged). Its inner-fold choices are ``oob_choice_`` (what a pre-solving schedule
 is chosen from). The outer test fold is never seen.
 
 Out-of-bag costs are not used to compare approaches: on QBF-2011 the pairwise forests'
@@ -81,7 +81,10 @@ class AutoSelector(SelectorBase):
                 inner[a] = np.empty(n, dtype=np.int64)
             for tr, te in KFold(k, shuffle=True, random_state=seed).split(X):
                 for a in names:
-                    m = facts[a](random_state=seed).fit(X[tr], y[tr], costs=c[tr], candidates=cand)
+                    # Untuned inside the inner folds (each approach's defaults): the
+                    # comparison costs about one tuned fit of the slowest approach.
+                    m = facts[a](tune=False, random_state=seed)
+                    m.fit(X[tr], y[tr], costs=c[tr], candidates=cand)
                     inner[a][te] = [col[str(p)] for p in m.predict(X[te])]
             paid = {a: c[np.arange(n), inner[a]] for a in names}
             self.inner_scores_ = {a: float(v.mean()) for a, v in paid.items()}
@@ -93,7 +96,10 @@ class AutoSelector(SelectorBase):
                 self.chosen_ = best
         else:
             self.chosen_ = names[0]
-        self.model_ = facts[self.chosen_](random_state=seed).fit(X, y, costs=c, candidates=cand)
+        # Deployed as judged: the defaults, not re-tuned out of bag (a noisy judge, see
+        # costsensitive), so the inner comparison speaks for the model that is kept.
+        self.model_ = facts[self.chosen_](tune=False, random_state=seed)
+        self.model_.fit(X, y, costs=c, candidates=cand)
         self.oob_choice_ = inner.get(self.chosen_, self.model_.oob_choice_)
         self.classes_ = self.model_.classes_
         return self

@@ -16,10 +16,13 @@ With ``tune=True`` each chooses its hyperparameter from a small grid (``GRID``) 
 its *out-of-sample* choices on its own training data: out-of-bag votes/predictions for the
 forests (each tree judges the instances its bootstrap left out), leave-one-out neighbours for
 k-NN. That is inner validation at the price of one fit per grid value instead of one per inner
-fold; the outer test fold is never seen. The first grid value is the default: another replaces
-it only when clearly cheaper (``TUNE_MARGIN``). ``oob_cost_`` is the mean cost of the kept
-value's out-of-sample choices, ``oob_choice_`` those choices (what a pre-solving schedule is
-chosen from). Forests are stored as JSON tree arrays (:mod:`forest`).
+fold; the outer test fold is never seen. ``oob_cost_`` is the mean cost of the kept value's
+out-of-sample choices, ``oob_choice_`` those choices (what a pre-solving schedule is chosen
+from). Out-of-bag costs are noisy judges between close settings: on QBF-2011 the pairwise
+forests' out-of-bag choices showed half the timeouts that inner folds show, and choosing
+max_features by them (0.5 in some folds) gave 0.899 closed gap where sqrt alone gives 0.911
+(``auto`` compares approaches on inner folds instead). Forests are stored as JSON tree arrays
+(:mod:`forest`).
 """
 
 from __future__ import annotations
@@ -59,20 +62,6 @@ def oob_mean_cost(choice: np.ndarray, costs: np.ndarray) -> float:
     return float(costs[np.arange(costs.shape[0]), choice].mean())
 
 
-TUNE_MARGIN = 1.0
-"""A grid value replaces the one before it only if its out-of-sample cost is lower by more than
-this many paired standard errors: out-of-bag costs are noisy (QBF-2011: choosing pairwise-rf's
-max_features by the lower mean alone gave 0.899 closed gap where the default gave 0.911)."""
-
-
-def _beats(diff: np.ndarray) -> bool:
-    """Incumbent minus challenger cost per instance: is the challenger clearly cheaper?"""
-    if diff.size < 2:
-        return bool(diff.mean() > 0) if diff.size else False
-    se = float(diff.std(ddof=1) / np.sqrt(diff.size))
-    return bool(diff.mean() > TUNE_MARGIN * se)
-
-
 class CostSelector(SelectorBase):
     """Shared fit prologue, inner-CV tuning and state of the cost-sensitive selectors."""
 
@@ -86,12 +75,11 @@ class CostSelector(SelectorBase):
         grid = self.GRID if (self.tune and self.GRID and X.shape[0] >= 4) else [{}]
         self.__dict__.pop("_loo_order", None)  # k-NN's leave-one-out cache, per fit
         best: tuple[float, dict[str, Any], dict[str, Any], np.ndarray] | None = None
-        rows = np.arange(X.shape[0])
         for g in grid:
             self._fit_costs(X, c, **g)
             choice = self._oob_choices(X, c)
             score = oob_mean_cost(choice, c)
-            if best is None or _beats(c[rows, best[3]] - c[rows, choice]):
+            if best is None or score < best[0]:
                 best = (score, dict(g), self._fitted(), choice)
         assert best is not None  # the grid has at least one entry
         self.oob_cost_, self.chosen_params_, fitted, self.oob_choice_ = best
@@ -375,7 +363,7 @@ class KNNSelector(CostSelector):
     """Cost-sensitive k nearest neighbours on standardised features (ISAC-like)."""
 
     registry_name = "knn"
-    GRID: ClassVar[list[dict[str, Any]]] = [{"n_neighbors": k} for k in (8, 3, 20)]
+    GRID: ClassVar[list[dict[str, Any]]] = [{"n_neighbors": k} for k in (3, 8, 20)]
     _FITTED: ClassVar[tuple[str, ...]] = ("k_", "mean_", "std_", "Z_", "logc_")
 
     def __init__(
