@@ -8,7 +8,10 @@
 Speed runs on one core (OpenCV threads = 1) over frames rendered beforehand, so that the
 synthetic renderer is not counted. Machines here are shared and noisy: the figure to compare is
 the ratio to ``cv2.matchTemplate`` of a 72x90 template in a 400x400 window timed in the same run.
-Column ``searched`` counts the frames whose fix searched headings (``search_evals`` > 1).
+``cpu fr/s`` and ``/ref`` use this thread's CPU time (``time.thread_time``; OpenCV runs on one
+thread here), which a loaded machine inflates less than the wall clock; ``/ref`` is the loop's CPU
+ms per frame over the reference op's, timed (CPU) just before and after each loop. Column
+``searched`` counts the frames whose fix searched headings (``search_evals`` > 1).
 """
 
 from __future__ import annotations
@@ -24,8 +27,6 @@ from mlauvv.datasets.synthetic import render_flight
 from mlauvv.framework.navigation.fly import FlightLog, FlyConfig, make_navigator
 from mlauvv.framework.navigation.navigator import FixedChooser, Navigator
 
-CAMERA_HZ = 25.0
-
 
 def rss_mb() -> float:
     """Current resident set size (MB) from /proc, or the peak where /proc is absent."""
@@ -39,15 +40,15 @@ def rss_mb() -> float:
         return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
 
-def reference_op_ms(repeats: int = 200) -> float:
+def reference_op_ms(repeats: int = 200, clock=time.perf_counter) -> float:
     rng = np.random.default_rng(0)
     win = (rng.random((400, 400)) * 255).astype(np.uint8)
     tpl = win[150:222, 150:240].copy()
     cv2.matchTemplate(win, tpl, cv2.TM_CCOEFF_NORMED)
-    t0 = time.perf_counter()
+    t0 = clock()
     for _ in range(repeats):
         cv2.matchTemplate(win, tpl, cv2.TM_CCOEFF_NORMED)
-    return (time.perf_counter() - t0) / repeats * 1e3
+    return (clock() - t0) / repeats * 1e3
 
 
 def make_nav(pipeline: str, vo: str, particles: int) -> Navigator:
@@ -64,10 +65,10 @@ def speed(args) -> None:
     h, w = frames[0].image.shape[:2]
     ref_ms = reference_op_ms()
     print(f"{len(frames)} frames {w}x{h}, reference {ref.image.shape[1]}x{ref.image.shape[0]}")
-    print(f"reference op cv2.matchTemplate 72x90 in 400x400: {ref_ms:.3f} ms")
+    print(f"reference op cv2.matchTemplate 72x90 in 400x400: {ref_ms:.3f} ms (wall)")
     hdr = (
-        f"{'vo':<5} {'pipeline':<22} {'frames/s':>9} {'x25Hz':>6} {'ms/frame':>9} {'/ref':>6} "
-        f"{'searched':>8}  stages (ms/frame)"
+        f"{'vo':<5} {'pipeline':<22} {'frames/s':>9} {'cpu fr/s':>9} {'cpu ms':>7} {'/ref':>6} "
+        f"{'searched':>8}  stages (wall ms/frame)"
     )
     print(hdr)
     for vo in args.vo.split(","):
@@ -75,19 +76,21 @@ def speed(args) -> None:
             nav = make_nav(pipeline, vo, args.particles)
             log = FlightLog()
             searched = 0
-            t0 = time.perf_counter()
+            ref_cpu = reference_op_ms(50, time.thread_time)
+            c0, t0 = time.thread_time(), time.perf_counter()
             for step in nav.run(frames, reference=ref, rng=np.random.default_rng(0)):
                 if log.start is None:
                     log.start = nav.start_
                 log.add(step)
                 searched += int(step.fix.extras.get("search_evals", 1) > 1)
-            wall = time.perf_counter() - t0
-            ms = wall / len(frames) * 1e3
+            wall, cpu = time.perf_counter() - t0, time.thread_time() - c0
+            ref_cpu = (ref_cpu + reference_op_ms(50, time.thread_time)) / 2
+            cpu_ms = cpu / len(frames) * 1e3
             stages = " ".join(f"{k}={v / len(frames):.2f}" for k, v in sorted(log.stage_ms.items()))
             fps = len(frames) / wall
             print(
-                f"{vo:<5} {pipeline:<22} {fps:9.1f} {fps / CAMERA_HZ:6.2f} {ms:9.2f} "
-                f"{ms / ref_ms:6.1f} {searched:8d}  {stages}"
+                f"{vo:<5} {pipeline:<22} {fps:9.1f} {1e3 / cpu_ms:9.1f} {cpu_ms:7.2f} "
+                f"{cpu_ms / ref_cpu:6.2f} {searched:8d}  {stages}"
             )
 
 
