@@ -25,19 +25,27 @@ def orientation_field(
     g = image.astype(np.float32, copy=False)
     gx = cv2.Sobel(g, cv2.CV_32F, 1, 0, ksize=3)
     gy = cv2.Sobel(g, cv2.CV_32F, 0, 1, ksize=3)
-    m2 = gx * gx + gy * gy
-    keep = None
+    # In place, the squares computed once: the same float32 operations in the same order as
+    # (gx^2 - gy^2) / den and 2 gx gy / den, so the same bits, with fewer passes.
+    gx2 = gx * gx
+    gy2 = gy * gy
+    den = gx2 + gy2
+    drop = None
     if mask is not None:
-        keep = cv2.erode(mask.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
-        energy = float(m2[keep].mean()) if keep.any() else 0.0
+        keep = cv2.erode(mask.astype(np.uint8), np.ones((3, 3), np.uint8)).view(bool)
+        energy = float(den[keep].mean()) if keep.any() else 0.0
+        drop = ~keep
     else:
-        energy = float(cv2.mean(m2)[0])
-    den = m2 + np.float32(saturation * energy + _EPS)
-    re = (gx * gx - gy * gy) / den
-    im = (2.0 * gx * gy) / den
-    if keep is not None:
-        re[~keep] = 0.0
-        im[~keep] = 0.0
+        energy = float(cv2.mean(den)[0])
+    den += np.float32(saturation * energy + _EPS)
+    gx2 -= gy2
+    re = np.divide(gx2, den, out=gx2)
+    gx *= 2.0
+    gx *= gy
+    im = np.divide(gx, den, out=gx)
+    if drop is not None:
+        re[drop] = 0.0
+        im[drop] = 0.0
     return re, im
 
 

@@ -343,19 +343,41 @@ class SearchPlan:
         return final if final is not None and final.result.valid else best
 
     def _refine(self, best: Candidate, lbox, level: int) -> Candidate:
-        """Heading, then scale, by halving steps on the coarse level, in tight boxes."""
+        """Heading, then scale, by halving steps on the coarse level, in tight boxes.
+
+        The heading's first halving tries both sides of the coarse best; it tells on which
+        side the peak lies (the better neighbour's, or back towards where the best came from),
+        and every later halving tries that side only: for a peak symmetric about its maximum
+        the other side cannot win, so this finds what trying both does, at half the matches.
+        """
         h, s = best.heading, best.scale
 
-        def improve(values: list[tuple[float, float]]) -> None:
+        def improve(values: list[tuple[float, float]]) -> list[float]:
             nonlocal best, h, s
+            scores = []
             for hh, ss in values:
                 c = self.evaluate(hh, ss, level, lbox, around=best)
+                ok = c is not None and c.result.valid
+                scores.append(c.result.score if ok else -math.inf)  # type: ignore[union-attr]
                 if c is not None and c.better_than(best, False):
                     best, h, s = c, hh, ss
+            return scores
 
         step = self.h_step / 2
+        toward = 0.0  # the side of h where the peak lies; 0: not known, try both
         while self.h_step > 0 and step >= self.p.fine_step_deg:
-            improve([(h - step, s), (h + step, s)])
+            if toward == 0.0:
+                h0 = h
+                low, high = improve([(h - step, s), (h + step, s)])
+                if h != h0:
+                    toward = -1.0 if h > h0 else 1.0  # between the new best and the old one
+                elif high != low:
+                    toward = 1.0 if high > low else -1.0
+            else:
+                h0 = h
+                improve([(h + toward * step, s)])
+                if h != h0:
+                    toward = -toward
             step /= 2
         step = self.s_step / 2
         while self.s_step > 0 and step >= 0.01:
