@@ -1,12 +1,15 @@
 """Robust matchers: fix latency against the bare OpenCV chain, and cross-date accuracy on NAIP.
 
     python bench/bench_robust.py [--reps N] [--naip-frames 30] [--seeds 3 4 5] [--skip-speed]
+                                 [--clock wall|cpu]
 
 **Speed** (one core): the scene of ``bench_pipelines.py`` (a 288x360 frame at the reference GSD
 in a 400x400 window). Each pipeline's ``locate`` -- with a known heading, and with the heading
 searched for a 2, 5 and 10 deg sigma -- is timed interleaved with the bare OpenCV chain
 (``GaussianBlur`` 5x5 + ``Canny`` + ``matchTemplate`` ``TM_CCOEFF_NORMED`` of the same window);
-the ratio is the median over adjacent pairs. Target (issue 11): the default robust fix <= 3x.
+the ratio is the median over adjacent pairs (``--clock cpu``: of this thread's CPU time, which a
+loaded machine disturbs less than the wall clock; OpenCV runs on this one thread here). Target
+(issue 11): the default robust fix <= 3x.
 Relocalisation (no prior, heading unknown) is timed on the whole 800x800 reference.
 
 **Accuracy**: NAIP 2010 frames (600 m, 2.5 m/px, random positions and headings) against the
@@ -40,7 +43,24 @@ ACCURACY_SPECS = ("gauss+canny+ncc", "gauss+none+ncc", "gauss+none+gradorient",
                   "none+none+sift", "none+none+orb")  # fmt: skip
 
 
-def speed(reps: int) -> None:
+def interleaved_cpu(fn, ref_fn, reps: int) -> tuple[float, float, float]:
+    """:func:`bench_pipelines.interleaved` timed with ``time.thread_time``."""
+    for _ in range(2):
+        fn(), ref_fn()
+    a, b = [], []
+    for _ in range(max(5, reps)):
+        t0 = time.thread_time()
+        fn()
+        t1 = time.thread_time()
+        ref_fn()
+        t2 = time.thread_time()
+        a.append(t1 - t0)
+        b.append(t2 - t1)
+    ratios = [x / y for x, y in zip(a, b, strict=True) if y > 0]
+    return statistics.median(a) * 1e3, statistics.median(b) * 1e3, statistics.median(ratios)
+
+
+def speed(reps: int, clock: str = "wall") -> None:
     ref, frame, centre = scene()
     gray = frame.gray
     x0, y0 = 200, 230
@@ -52,7 +72,9 @@ def speed(reps: int) -> None:
         e = cv2.Canny(cv2.GaussianBlur(gray, (5, 5), 1.0), 50, 150)
         return cv2.matchTemplate(win_edges, e, cv2.TM_CCOEFF_NORMED)
 
-    print(f"speed: frame 288x360 at the reference GSD, window {WINDOW}x{WINDOW}, one core")
+    timed = interleaved_cpu if clock == "cpu" else interleaved
+    print(f"speed: frame 288x360 at the reference GSD, window {WINDOW}x{WINDOW}, one core, "
+          f"{clock} clock")  # fmt: skip
     print(f"\n{'pipeline':<24}{'heading sigma':>14}{'ms':>9}{'chain ms':>10}{'ratio':>8}  target")
     for spec in SPEED_SPECS:
         pipe = Pipeline.from_spec(spec)
@@ -65,7 +87,7 @@ def speed(reps: int) -> None:
 
             m = fix()
             assert m.valid and np.hypot(*(m.position - np.asarray(centre))) < 2 * GSD, (spec, m)
-            t, tc, ratio = interleaved(fix, chain, reps)
+            t, tc, ratio = timed(fix, chain, reps)
             mark = "" if spec != ROBUST_DEFAULT_PIPELINE else (
                 "ok" if ratio <= TARGET_RATIO else f"MISSES {TARGET_RATIO}x")  # fmt: skip
             print(f"{spec:<24}{sigma:>14.0f}{t:>9.2f}{tc:>10.3f}{ratio:>8.2f}  {mark}")
@@ -119,10 +141,11 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--naip-frames", type=int, default=30)
     ap.add_argument("--seeds", type=int, nargs="*", default=[3, 4, 5])
     ap.add_argument("--skip-speed", action="store_true")
+    ap.add_argument("--clock", choices=("wall", "cpu"), default="wall")
     args = ap.parse_args(argv)
     cv2.setNumThreads(1)
     if not args.skip_speed:
-        speed(args.reps)
+        speed(args.reps, args.clock)
     if args.naip_frames:
         if data_dir() is None:
             print("\nNAIP data not found (set MLAUVV_DATA): accuracy skipped")
