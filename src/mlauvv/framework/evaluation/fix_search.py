@@ -9,9 +9,11 @@ A *candidate* is one (heading, scale) warp of the frame matched in a box of one 
   smaller side >= ``min_coarse_px``), cheap because both images are 4^level times smaller.
 * **Refine**: the best coarse candidate (without a prior: the best of ``relocalize_candidates``
   distinct coarse peaks, told apart one level finer) has heading then scale refined on the
-  coarse level by halving steps (``h +- step``) down to ``fine_step_deg`` / 1 %, each match in a
-  tight box around its position; then one full-resolution match in a tight box gives the
-  position. Candidates are compared by match score.
+  coarse level by halving steps (``h +- step``; after the first halving only the side the
+  peak lies on) down to ``fine_step_deg`` / 1 %, each match in a tight box around its
+  position; then one full-resolution match in a tight box gives the position. Candidates are compared by match score.
+* Per fix, the prepared search crops (with the matcher's spectra) and the templates are kept,
+  and a heading whose rotated footprint cannot fit the box is skipped before warping.
 * Matchers that measure a similarity (``measures_similarity``) need no grid: one match at the
   prior heading (0 if unknown) gives heading and scale.
 """
