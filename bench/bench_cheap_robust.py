@@ -45,7 +45,7 @@ CANDIDATES = [
 ]
 SELECTORS = ["lock-rf", "regression-rf", "pairwise-rf", "single-best", "oracle"]
 GRIDS = {
-    "lock-rf": [{"min_samples_leaf": m, "tune": False} for m in (2, 8, 24)],
+    "lock-rf": [{"lock_cost": c, "tune": False} for c in (None, 15.0, 30.0)],
     "regression-rf": [{"target": t, "tune": False} for t in ("log", "raw")],
 }
 SETS = {
@@ -86,13 +86,17 @@ def flight_names(which: str) -> list[str]:
     return names
 
 
-def tables(name: str, make, seed: int, out: Path, cands: list[str]) -> tuple[Path, Path]:
-    """``(performance csv, features csv)`` of one flight, evaluating only what is missing."""
+def tables(
+    name: str, make, seed: int, out: Path, cands: list[str], drop: frozenset[str] = frozenset()
+) -> tuple[Path, Path]:
+    """``(performance csv, features csv)`` of one flight, evaluating only what is missing
+    (context columns in ``drop`` are not needed, so their absence does not make it stale)."""
     tp, fp = out / f"{name}.csv", out / f"{name}.ctx.features.csv"
     have = _frame(PerformanceTable.load_csv(tp)) if tp.is_file() else None
     missing = [c for c in cands if have is None or c not in set(have["pipeline"])]
     ctx = PrematchFeatures()
-    stale = fp.is_file() and not set(ctx.feature_names) <= set(pd.read_csv(fp, nrows=0).columns)
+    need = set(ctx.feature_names) - drop
+    stale = fp.is_file() and not need <= set(pd.read_csv(fp, nrows=0).columns)
     if not missing and fp.is_file() and not stale:
         return tp, fp
     fl, wanted, window = make()
@@ -118,26 +122,30 @@ def tables(name: str, make, seed: int, out: Path, cands: list[str]) -> tuple[Pat
     return tp, fp
 
 
-def load(tp: Path, fp: Path, crit: str, cands: list[str], context: bool) -> SelectionData:
+def load(
+    tp: Path, fp: Path, crit: str, cands: list[str], context: bool,
+    drop: frozenset[str] = frozenset(),
+) -> SelectionData:  # fmt: skip
     perf = _frame(PerformanceTable.load_csv(tp))
     perf = perf[perf["pipeline"].isin(cands)]
     feats = pd.read_csv(fp, keep_default_na=False, dtype={"frame_name": str, "label": str})
     if not context:
         feats = feats[[c for c in feats.columns if not c.startswith("ctx_")]]
+    feats = feats[[c for c in feats.columns if c not in drop]]
     return SelectionData.from_table(perf, Criteria.parse(crit)).with_features(feats)
 
 
-def lofo(paths, names, crit: str, cands: list[str], context: bool, selectors: list[str]) -> None:
+def lofo(paths, names, crit, cands, context, selectors, drop=frozenset(), inner=3) -> None:
     from mlauvv.selectors.multiflight import choices_by_flight
     from mlauvv.selectors.scenario import flights_scenario
 
-    scen = flights_scenario([load(tp, fp, crit, cands, context) for tp, fp in paths], names)
+    scen = flights_scenario([load(tp, fp, crit, cands, context, drop) for tp, fp in paths], names)
     err, cost, rows = scen.extras["error_m"], scen.cost, np.arange(len(scen))
     fixed_err, fixed_cost = err.sum(axis=0), cost.mean(axis=0)
     best_fixed_err, best_fixed_cost = float(fixed_err.min()), float(fixed_cost.min())
     res = {}
     for sel in selectors:
-        ch, used = choices_by_flight(sel, scen, grid=GRIDS.get(sel))
+        ch, used = choices_by_flight(sel, scen, grid=GRIDS.get(sel), n_folds=inner)
         res[sel] = (float(err[rows, ch].sum()), float(cost[rows, ch].mean()), ch, used)
     sbs_err = res["single-best"][0] if "single-best" in res else best_fixed_err
     feats = "stats8+lock+ctx" if context else "stats8+lock"
@@ -165,20 +173,24 @@ def main() -> None:
     ap.add_argument("--selectors", nargs="+", default=SELECTORS)
     ap.add_argument("--criteria", nargs="+", default=["error=1", "error=1,time_ms=1"])
     ap.add_argument("--context", choices=["both", "on", "off"], default="both")
+    ap.add_argument("--drop-features", nargs="*", default=[], help="feature columns left out")
+    ap.add_argument("--inner-folds", type=int, default=3, help="inner CV folds (by flight)")
     args = ap.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
     names = flight_names(args.set)
+    drop = frozenset(args.drop_features)
     paths = []
     for nm in names:
         if nm.startswith("t"):
             seed, make = int(nm[1:]), partial(synthetic, int(nm[1:]), args.frames, args.stride)
         else:
             seed, make = int(nm.rsplit("-s", 1)[1]), partial(naip, nm, args.naip_frames)
-        paths.append(tables(nm, make, seed, args.out, args.candidates))
+        paths.append(tables(nm, make, seed, args.out, args.candidates, drop))
     ctx = {"both": (False, True), "on": (True,), "off": (False,)}[args.context]
     for crit in args.criteria:
         for context in ctx:
-            lofo(paths, names, crit, sorted(args.candidates), context, args.selectors)
+            lofo(paths, names, crit, sorted(args.candidates), context, args.selectors, drop,
+                 args.inner_folds)  # fmt: skip
 
 
 if __name__ == "__main__":

@@ -3,7 +3,8 @@
 Run: ``python bench/bench_features.py [--repeat N]``. Also times the per-frame selection budget
 of issue #12 (features + selection <= 2 ms at 288x360): ``stats8+lock`` image features, the
 context pre-match (:mod:`mlauvv.framework.evaluation.prematch`, on a synthetic flight frame and
-its reference) and a fitted ``regression-rf`` choice for one frame. Frames are a synthetic textured image
+its reference) and a fitted ``regression-rf`` or ``lock-rf`` choice for one frame. Frames are a
+synthetic textured image
 (smooth field + edges + noise), so the numbers do not depend on any data folder. Both
 operations run in the same process on the same frame, interleaved, and the median of the
 repeats is reported, so the ratio is comparable across machines.
@@ -76,10 +77,11 @@ def main() -> None:
 
 
 def selection_budget(frame: np.ndarray, canny_ms: float, repeat: int) -> None:
-    """stats8+lock, the context pre-match and a regression-rf choice, per frame."""
+    """stats8+lock, the context pre-match and a regression-rf or lock-rf choice, per frame."""
     from mlauvv.datasets.synthetic import render_flight
     from mlauvv.framework.evaluation.prematch import PrematchFeatures
     from mlauvv.selectors.costsensitive import RegressionRFSelector
+    from mlauvv.selectors.lockcost import LockCostSelector
 
     fl = render_flight(seed=1)
     fr = fl[0]
@@ -100,14 +102,20 @@ def selection_budget(frame: np.ndarray, canny_ms: float, repeat: int) -> None:
     sel = RegressionRFSelector(tune=False).fit(
         X, np.asarray(names)[costs.argmin(1)], costs=costs, candidates=names
     )
+    lock = LockCostSelector(tune=False, min_samples_leaf=4).fit(
+        X, np.asarray(names)[costs.argmin(1)], costs=costs, candidates=names
+    )
     x = np.concatenate([x_img, x_ctx])[None, :]
     parts = {
         "stats8+lock": lambda _f: img.extract(frame),
         "prematch (context)": lambda _f: ctx.extract_frame(fr, fl.reference, prior),
         "regression-rf choice": lambda _f: sel.predict(x),
+        "lock-rf choice": lambda _f: lock.predict(x),
     }
     ms = {k: _median_ms(fn, frame, max(1, repeat // 3)) for k, fn in parts.items()}
-    total = sum(ms.values())
+    # One selector runs per frame: the features and the slower of the two choices.
+    total = ms["stats8+lock"] + ms["prematch (context)"]
+    total += max(ms["regression-rf choice"], ms["lock-rf choice"])
     for k, v in ms.items():
         print(f"{k:<24} {v:9.3f} {v / canny_ms:8.2f}")
     print(f"features + selection: {total:.3f} ms a frame = {total / canny_ms:.1f} x Canny "

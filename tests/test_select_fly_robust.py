@@ -98,7 +98,9 @@ def test_prematch_context_is_finite_and_neutral_on_a_constant_frame():
     flat = Frame(f0.record, np.full_like(f0.gray, 128))
     v = ctx.extract_frame(flat, fl.reference, np.asarray(f0.position, dtype=float))
     assert v[0] == 0.0 and v[1] == 0.0 and v[2] == 1.0
-    assert v[5] == 0.0 and v[6] == 0.0  # no orientation to compare, no gradient energy
+    assert v.shape == (5,)
+    w = PrematchFeatures(cross_date=True).extract_frame(flat, fl.reference, f0.position)
+    assert w.shape == (7,) and w[5] == 0.0 and w[6] == 0.0  # no orientation, no energy
 
 
 def test_prematch_orientation_cue_compares_edge_directions():
@@ -126,3 +128,5 @@ def test_prematch_bad_params_are_config_errors():
     fl = parse_flight_source("synthetic:3:small:1").open()
     with pytest.raises(ConfigError, match="factor"):
         PrematchFeatures(factor=0).extract_frame(fl[0], fl.reference, fl[0].position)
+    with pytest.raises(ConfigError, match="cross_date"):
+        PrematchFeatures(cross_date="yes").extract_frame(fl[0], fl.reference, fl[0].position)

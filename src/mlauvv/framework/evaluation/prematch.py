@@ -24,6 +24,9 @@ Features (names prefixed ``ctx_``):
 * ``ctx_gsd_m``: the frame's GSD from its altitude prior (metres a pixel);
 * ``ctx_footprint``: the north-up frame's footprint side over the search window's side (a
   footprint that fills the window leaves the match little room);
+With ``cross_date=True`` two more (off by default: on the dev flights they did not improve the
+choice, docs/selection-flights.md, and they add the cost of two more gradient fields):
+
 * ``ctx_orient_corr``: correlation (-1..1) of the magnitude-weighted gradient-orientation
   histograms (8 bins over 0..180 degrees) of the coarse north-up frame and of the coarse
   window -- a cross-date hint: ground whose structure changed (new fields, other seasons)
@@ -52,25 +55,31 @@ _NEUTRAL = (0.0, 0.0, 1.0, 0.0, 0.0)  # no usable pre-match: no peak, ambiguous,
 class PrematchFeatures:
     """Coarse pre-match confidence and footprint cues of a frame (see the module docstring)."""
 
-    feature_names: ClassVar[list[str]] = [
+    BASE_NAMES: ClassVar[list[str]] = [
         "ctx_psr",
         "ctx_peak",
         "ctx_peak_ratio",
         "ctx_gsd_m",
         "ctx_footprint",
-        "ctx_orient_corr",
-        "ctx_energy_ratio",
     ]
+    CROSS_DATE_NAMES: ClassVar[list[str]] = ["ctx_orient_corr", "ctx_energy_ratio"]
 
-    def __init__(self, *, factor: int = 8, exclude: int = 2) -> None:
+    def __init__(self, *, factor: int = 8, exclude: int = 2, cross_date: bool = False) -> None:
         self.factor = factor
         self.exclude = exclude
+        self.cross_date = cross_date
+
+    @property
+    def feature_names(self) -> list[str]:
+        return [*self.BASE_NAMES, *(self.CROSS_DATE_NAMES if self.cross_date else [])]
 
     def _check(self) -> None:
         if not (isinstance(self.factor, int) and self.factor >= 1):
             raise ConfigError(f"prematch factor must be an integer >= 1, got {self.factor!r}")
         if not (isinstance(self.exclude, int) and self.exclude >= 0):
             raise ConfigError(f"prematch exclude must be an integer >= 0, got {self.exclude!r}")
+        if not isinstance(self.cross_date, bool):
+            raise ConfigError(f"prematch cross_date must be True or False, got {self.cross_date!r}")
 
     def extract_frame(
         self,
@@ -80,7 +89,7 @@ class PrematchFeatures:
         *,
         window_m: float = DEFAULT_WINDOW_M,
     ) -> np.ndarray:
-        """``(7,)`` float64 context features of ``frame`` at ``prior`` on ``reference``."""
+        """``(5,)`` (or ``(7,)`` with ``cross_date``) float64 context features of ``frame`` at ``prior`` on ``reference``."""
         self._check()
         heading, gsd = frame_priors(frame.record)
         x0, y0, x1, y1, side = search_window(reference, prior, window_m)
@@ -101,7 +110,8 @@ class PrematchFeatures:
             valid = cv2.erode(valid.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
             cues = self._prematch(tmpl, valid, reference.gray[y0:y1, x0:x1])
         psr, peak, ratio, ocorr, eratio = cues
-        return np.array([psr, peak, ratio, gsd, footprint, ocorr, eratio], dtype=np.float64)
+        out = [psr, peak, ratio, gsd, footprint, *((ocorr, eratio) if self.cross_date else ())]
+        return np.array(out, dtype=np.float64)
 
     def _prematch(
         self, tmpl: np.ndarray, valid: np.ndarray, window: np.ndarray
@@ -129,14 +139,18 @@ class PrematchFeatures:
         psr = (peak - float(side.mean())) / sd if sd > 1e-9 else 0.0
         second = float(side.max())
         ratio = second / peak if peak > 1e-6 else 1.0
-        h_t, e_t = _orientation_histogram(t, valid)
-        h_w, e_w = _orientation_histogram(win.astype(np.float32), None)
+        ocorr = eratio = 0.0
+        if self.cross_date:
+            h_t, e_t = _orientation_histogram(t, valid)
+            h_w, e_w = _orientation_histogram(win.astype(np.float32), None)
+            ocorr = _correlation(h_t, h_w)
+            eratio = float(min(e_t / e_w, 100.0)) if e_w > 1e-9 else 0.0
         return (
             float(min(max(psr, 0.0), 100.0)),
             float(peak),
             float(min(max(ratio, -1.0), 1.0)) if math.isfinite(ratio) else 1.0,
-            _correlation(h_t, h_w),
-            float(min(e_t / e_w, 100.0)) if e_w > 1e-9 else 0.0,
+            ocorr,
+            eratio,
         )
 
 
