@@ -28,6 +28,23 @@ class NavigatorConfig:
     held-out seed."""
     min_confidence: float = 0.0
     """Fixes whose confidence is below this are refused (logged invalid, not fused)."""
+    fix_min_margin: float = 0.0
+    """The same bar for a fix in a window from the state (0: none, the default). On Seneca
+    30 of the 47 tracked fixes more than 50 m off had a relative margin below 0.02, and 6 of
+    the 47 within 20 m, yet 0.02 left the fused mean as it was (67.3 against 67.9 m) and on a
+    NAIP lawnmower render not tuned on (seed 10) it refused two fixes that mattered (fused
+    mean 133.5 -> 142.4 m), so it is off by default."""
+    reloc_min_margin: float = 0.05
+    """A whole-reference fix whose peak stands less than this share above the best peak
+    elsewhere (``gating.relative_margin``: 1 - second/first) is refused as ambiguous, not
+    kept as a candidate. On Seneca's textureless fields the false whole-reference matches had
+    a relative margin of 0.002-0.035 (10th-90th percentile) and the true ones 0.10-0.36; the
+    ratio does not depend on the dataset's PSR scale (0 turns it off)."""
+    reloc_unique_margin: float = 0.2
+    """A whole-reference fix whose relative margin reaches this re-seeds the filter alone,
+    without waiting for the next frame (Lowe's ratio test: a match whose second-best is below
+    0.8 of the best is unique). On Seneca no false whole-reference match reached 0.07; the
+    lone true ones between ambiguous frames reach 0.22-0.56 (inf: always confirm)."""
     init_sigma_m: float = 5.0
     """Standard deviation of the initial position prior around the last known fix (paper: N(0, 5))."""
     heading_prior_sigma_deg: float = 30.0
@@ -86,6 +103,8 @@ class NavigatorConfig:
                 raise ConfigError(f"navigator: {key} must be positive, got {v}")
         for key in (
             "window_margin",
+            "reloc_min_margin",
+            "fix_min_margin",
             "scale_sigma",
             "coast_sigma_mps",
             "coast_wind_ratio",
@@ -94,6 +113,11 @@ class NavigatorConfig:
             v = getattr(self, key)
             if not (math.isfinite(v) and v >= 0):
                 raise ConfigError(f"navigator: {key} must be >= 0, got {v}")
+        if math.isnan(self.reloc_unique_margin) or self.reloc_unique_margin <= 0:
+            raise ConfigError(
+                "navigator: reloc_unique_margin must be > 0 (inf: always confirm), "
+                f"got {self.reloc_unique_margin}"
+            )
         if int(self.coast_frames) != self.coast_frames or self.coast_frames < 0:
             raise ConfigError("navigator: coast_frames must be an integer >= 0")
         if not math.isfinite(self.min_confidence):

@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from mlauvv.framework.core.types import Frame, Measurement, ReferenceMap
+from mlauvv.framework.navigation.gating import relative_margin
 
 HEADING_STEP_DEG = 10.0
 """Spacing of the navigator's own heading search (used only where locate has none)."""
@@ -118,8 +119,9 @@ def turn_vector(d: np.ndarray, turn_deg: float) -> np.ndarray:
     return np.array([c * d[0] + s * d[1], -s * d[0] + c * d[1]])
 
 
-Candidate = tuple[np.ndarray, float]
-"""An unconfirmed whole-reference fix: its position and the heading it found (NaN: none)."""
+Candidate = tuple[np.ndarray, float, bool]
+"""An unconfirmed whole-reference fix: its position, the heading it found (NaN: none), and
+whether its peak is known to be distinct (``gating.relative_margin`` at least the bar)."""
 
 
 def confirm(
@@ -127,6 +129,9 @@ def confirm(
     candidate: Candidate | None,
     vo: Measurement | None,
     vo_heading_deg: float = math.nan,
+    *,
+    min_margin: float = math.inf,
+    unique_margin: float = math.inf,
 ) -> tuple[Measurement, Candidate | None]:
     """A whole-reference fix re-seeds the filter only when the previous frame's one, moved
     by this frame's VO displacement, agrees with it: a lone false match must not win.
@@ -135,14 +140,29 @@ def confirm(
     when the previous fix found a heading of its own, the displacement is turned with that one
     instead. A lost state's heading is often what is wrong (it drifted through a strip turn),
     and two true fixes agree in the frame of the heading they found, where a false pair does
-    not."""
+    not.
+
+    A coasted displacement (VO failed: a guess, with a covariance wide enough to let two
+    random matches agree) links two fixes only when both peaks are known to be distinct, their
+    relative margin (``gating.relative_margin``) at least ``min_margin``: on Seneca the false
+    whole-reference matches are those of a field of the same stripes, ambiguous by that
+    measure, and the lost frames are the strip turns, where VO fails.
+
+    A peak whose relative margin reaches ``unique_margin`` is taken alone, as Lowe's ratio
+    test takes a descriptor match whose second-best is below 0.8 of the best (0.2)."""
     if fix.status != "relocalised":
-        return fix, candidate
+        # No candidate from this frame (no fix, or an ambiguous one): the previous frame's
+        # candidate cannot be linked to a later one by this frame's VO alone.
+        return fix, None
+    rel = relative_margin(fix)
+    distinct = bool(min_margin > 0 and np.isfinite(rel) and rel >= min_margin)
+    if distinct and rel >= unique_margin:
+        return fix, None
     if candidate is not None:
-        position, cand_heading = candidate
-        # Only a displacement VO measured links the two fixes: a coasted one is a guess whose
-        # wide covariance would let any two false matches agree (seen on Seneca at the turns).
-        if vo is not None and vo.valid and not vo.source.endswith(":coast"):
+        position, cand_heading, cand_distinct = candidate
+        measured = vo is not None and vo.valid and not vo.source.endswith(":coast")
+        coasted = vo is not None and vo.valid and not measured and distinct and cand_distinct
+        if vo is not None and (measured or coasted):
             moved = vo.position
             if math.isfinite(cand_heading) and math.isfinite(vo_heading_deg):
                 moved = turn_vector(moved, cand_heading - vo_heading_deg)
@@ -157,4 +177,4 @@ def confirm(
     )
     found = fix.extras.get("heading_deg") if fix.extras.get("heading_measured") else None
     heading = float(found) if found is not None and np.isfinite(found) else math.nan
-    return unconfirmed, (fix.position.copy(), heading)
+    return unconfirmed, (fix.position.copy(), heading, distinct)

@@ -66,3 +66,42 @@ def ungate(fix: Measurement) -> Measurement:
     if fix.status != "gated":
         return fix
     return fix.with_(valid=True, status="ok", reason="")
+
+
+AMBIGUOUS_PREFIX = "ambiguous"
+"""Start of the reason of a fix refused because its peak barely beats the next one."""
+
+
+def relative_margin(fix: Measurement) -> float:
+    """How far the fix's peak stands above the best peak outside its neighbourhood, as a share
+    of the peak: ``margin / score`` (1 - second/first; NaN when the matcher reports no margin
+    or its score is not a positive similarity).
+
+    It measures repetitive texture directly: on a field of the same stripes every field
+    matches, and the second peak is nearly as high as the first. Unlike the PSR it does not
+    depend on the sidelobe statistics of the dataset (true whole-reference fixes on Seneca
+    have PSR 3-8, on NAIP 5-7) and needs no threshold per dataset.
+    """
+    score, margin = fix.extras.get("score"), fix.extras.get("margin")
+    try:
+        score, margin = float(score), float(margin)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        return float("nan")
+    if not (np.isfinite(score) and np.isfinite(margin) and score > 0):
+        return float("nan")
+    return margin / score
+
+
+def ambiguity_gate(fix: Measurement, min_relative_margin: float) -> Measurement:
+    """``fix`` refused when its :func:`relative_margin` is below ``min_relative_margin``
+    (a fix without a margin passes)."""
+    if not fix.valid or min_relative_margin <= 0:
+        return fix
+    rel = relative_margin(fix)
+    if not np.isfinite(rel) or rel >= min_relative_margin:
+        return fix
+    return fix.with_(
+        valid=False,
+        reason=f"{AMBIGUOUS_PREFIX}: the second peak is within {100 * rel:.1f} % of the first "
+        f"(< {100 * min_relative_margin:g} %)",
+    )

@@ -27,6 +27,27 @@ def widen_by_heading(meas: Measurement, sigma_deg: float) -> Measurement:
     return meas.with_(covariance=meas.covariance + s * s * np.outer(across, across))
 
 
+def keep_on_reference(meas: Measurement, origin: np.ndarray, ref: ReferenceMap) -> Measurement:
+    """A coasted displacement shortened so that it does not carry the estimate off the
+    reference (its covariance kept): coasting extrapolates the last velocity, and over a long
+    gap (Seneca: 73 s between two frames, a loop outside the survey) it would fly on straight,
+    350 m off the map, where no fix can reach it, while the drone was surveying that map.
+    The reference is the prior on where it flies; a start off it is left as is."""
+    o = np.asarray(origin, float)
+    d = meas.position
+    if not (np.all(np.isfinite(o)) and np.all(np.isfinite(d))) or not bool(ref.contains(*o)):
+        return meas
+    if bool(ref.contains(*(o + d))):
+        return meas
+    # The farthest of 64 points along d that lies on the (valid) reference.
+    t = np.linspace(0.0, 1.0, 65)
+    inside = np.asarray(ref.contains(o[0] + t * d[0], o[1] + t * d[1]), bool)
+    lo = float(t[inside].max())
+    return meas.with_(
+        position=lo * d, reason=f"{meas.reason}; shortened to {lo:.2f} on the reference"
+    )
+
+
 def variance(m: Measurement) -> float:
     """Mean per-axis variance of a measurement (0 without covariance)."""
     return 0.0 if m.covariance is None else float(np.trace(m.covariance)) / 2

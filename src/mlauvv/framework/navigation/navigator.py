@@ -28,6 +28,7 @@ from mlauvv.framework.navigation.gating import (
     CHI2_2DOF_999,
     GATE_PREFIX,
     RELOCALIZE_PREFIX,
+    ambiguity_gate,
     fuse_fix,
     innovation_gate,
     ungate,
@@ -38,6 +39,7 @@ from mlauvv.framework.navigation.loop_helpers import (
     check_reference_texture,
     correct_heading,
     finite,
+    keep_on_reference,
     variance,
     widen_by_heading,
 )
@@ -160,6 +162,7 @@ class Navigator:
                     coasted += 1
                     vo_raw = vo_meas
                     vo_meas = self._coast(last_vo, h_before, heading, dt, coasted, vo_raw.reason)
+                    vo_meas = keep_on_reference(vo_meas, self.fuser.estimate().mean, ref)
                 if vo_raw is not None or not vo_meas.valid:
                     track.restart()  # the chain of VO between fixes is broken
                 self._timed(stage, "predict", self.fuser.predict, vo_meas)
@@ -212,7 +215,14 @@ class Navigator:
                 heading,
             )
             if lost is not None:
-                fix, candidate = confirm(fix, candidate, vo_meas, h_before)
+                fix, candidate = confirm(
+                    fix,
+                    candidate,
+                    vo_meas,
+                    h_before,
+                    min_margin=cfg.reloc_min_margin,
+                    unique_margin=cfg.reloc_unique_margin,
+                )
             else:
                 candidate = None
             fix = innovation_gate(fix, prediction, predicted.covariance, cfg.gate_chi2)
@@ -377,6 +387,7 @@ class Navigator:
                 valid=False,
                 reason=f"gated: confidence {fix.confidence:.3g} < {cfg.min_confidence:.3g}",
             )
+        fix = ambiguity_gate(fix, cfg.fix_min_margin if lost is None else cfg.reloc_min_margin)
         if lost is not None and fix.valid:
             return fix.with_(
                 status="relocalised",
