@@ -72,6 +72,22 @@ def test_round_trip_gives_identical_predictions(name, data, tmp_path):
     assert doc["format"] == "mlauvv-selector" and doc["version"] == 1
 
 
+def test_an_mlp_trained_where_one_pipeline_always_wins_round_trips(data, tmp_path):
+    # A time weight that the cheapest pipeline wins on every frame leaves one class.
+    d, y, cmap = data
+    one = np.full_like(y, y[0])
+    sel = fit_selector("mlp", d, one, params=FAST["mlp"])
+    assert sel.predict_proba(d.X).shape == (len(d.X), 1)
+    model = SelectorModel(
+        selector_name="mlp", selector=sel, pipelines=list(d.pipelines), feature_spec="stats8",
+        feature_names=list(d.feature_names), target="class", class_map=cmap,
+        criteria=d.criteria.to_dict(),
+    )  # fmt: skip
+    back = load_model(save_model(model, tmp_path / "one.json"))
+    np.testing.assert_array_equal(back.predict(d.X), model.predict(d.X))
+    np.testing.assert_array_equal(back.selector.predict_proba(d.X), np.ones((len(d.X), 1)))
+
+
 def test_load_selector_is_what_the_navigator_needs(saved, data):
     d, _, _ = data
     sel = load_selector(saved["mlp"])

@@ -70,6 +70,10 @@ class MLPSelector(SelectorBase):
     def predict_proba(self, X: Any) -> np.ndarray:
         """``(n, d)`` -> ``(n, len(classes_))`` float64, rows summing to 1."""
         X = self._validate_predict(X)
+        if len(self.classes_) == 1:
+            # One pipeline best on every training frame (e.g. a time weight that the cheapest
+            # always wins): scikit-learn still answers two columns; the contract is one.
+            return np.ones((X.shape[0], 1))
         return self.model_.predict_proba(X)
 
     def predict(self, X: Any) -> np.ndarray:
@@ -112,7 +116,8 @@ class MLPSelector(SelectorBase):
             prev = w.shape[1]
         n_cls = len(sel.classes_)
         out_act = state.get("out_activation")
-        expected_out = ("logistic", 1) if n_cls == 2 else ("softmax", n_cls)
+        # scikit-learn gives one logistic output for one class as for two.
+        expected_out = ("logistic", 1) if n_cls <= 2 else ("softmax", n_cls)
         if out_act != expected_out[0] or prev != expected_out[1]:
             raise ModelFileError(
                 f"model state: {n_cls} classes need a {expected_out[0]} output of "
