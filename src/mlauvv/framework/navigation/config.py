@@ -52,6 +52,11 @@ class NavigatorConfig:
     starts from the first prior with it and takes every later prior as a measurement, with a
     noise adapted to how far the priors turn out to be from the state (at most this sigma).
     Generous by default: priors from a GPS track are off by 11 deg (median) on Seneca."""
+    recover_heading_with_priors: bool = False
+    """Recover the heading from the images (``heading.HeadingState.recovering``) also on a
+    flight with heading priors, once their frame-to-frame changes show them to be noise
+    (a flight without priors always does). Off by default: it made the real Seneca flight
+    worse; on synthetic flights with 30 deg white prior noise it is what holds the loop."""
     vo_heading_sigma_deg: float = 0.2
     """1-sigma error of VO's rotation between two frames (heading state's process noise;
     ORB on the synthetic world measures 0.07 deg)."""
@@ -77,7 +82,8 @@ class NavigatorConfig:
     constant-airspeed turn changes the ground velocity by the wind's rotation, not only by the
     airspeed's."""
     coast_heading_sigma_dps: float = 2.0
-    """Heading uncertainty growth (deg/s) while VO cannot measure the rotation (a strip turn)."""
+    """Heading uncertainty growth (deg/s) while VO cannot measure the rotation (a strip turn),
+    on top of half the turn rate VO last measured (``heading.HeadingState.turn_model``)."""
     gate_chi2: float | None = CHI2_2DOF_999
     """Innovation gate on the fixes (see ``gating.innovation_gate``); None turns it off."""
     relocalize_after: int | None = 10

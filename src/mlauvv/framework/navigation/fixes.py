@@ -2,45 +2,43 @@
 
 :func:`request_fix` speaks the ``locate`` contract: window from the state, ``heading_deg`` and
 ``heading_sigma_deg`` from the heading filter, ``scale_sigma``; the fix answers with
-``extras["heading_deg"]``/``["heading_sigma_deg"]``. Where the installed ``locate`` does not take
-those yet, the frame is warped with the state's heading instead, and a heading known to worse than
-+-30 deg (3 sigma) is searched here: the best confidence over headings ``HEADING_STEP_DEG`` apart,
-then a quarter step around it, refined by a parabola.
+``extras["heading_deg"]``/``["heading_sigma_deg"]``. A heading known to better than +-30 deg
+(3 sigma) is used as it is; a worse one is searched. With a position prior the search is
+:func:`consistent_search`: each heading may only place the frame within ``reach_m`` of the
+prediction, because on repetitive ground a frame turned by 90 or 180 deg matches somewhere
+else about as well as it matches where it is (see there). Lost (no prior), locate's own search
+runs over the whole reference.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import functools
-import inspect
 import math
 from typing import Any
 
 import numpy as np
 
 from mlauvv.framework.core.types import Frame, Measurement, ReferenceMap
+from mlauvv.framework.evaluation.fix_search import (
+    HEADING_SIGMA_FLOOR_DEG,
+    HEADING_SIGMA_POWER,
+    HEADING_SIGMA_SCALE_DEG,
+)
 from mlauvv.framework.navigation.gating import relative_margin
+from mlauvv.framework.navigation.heading import SEARCH_ABOVE_DEG
+from mlauvv.framework.navigation.windows import footprint_side_m
 
 HEADING_STEP_DEG = 10.0
-"""Spacing of the navigator's own heading search (used only where locate has none)."""
-MAX_HEADINGS = 36
-SEARCH_ABOVE_DEG = 30.0
-"""A fix searches headings (locate's search, or the navigator's own) only when 3 sigma of the
-heading exceeds this: edge matching tolerates a few degrees, and on the synthetic world the best
-confidence over headings is 5-15 deg off often enough that searching at every frame made the
-heading worse (9 deg mean error over 250 frames of seed 0, against 0.6 deg without)."""
+"""Spacing of the coarse headings of :func:`consistent_search`."""
+FINE_STEP_DEG = 1.0
+"""The heading refinement of :func:`consistent_search` halves its step down to this."""
+REFINE_CANDIDATES = 3
+"""Coarse local maxima of :func:`consistent_search` refined before the best is chosen."""
 
 
 def with_heading(frame: Frame, heading_deg: float) -> Frame:
     """``frame`` as the navigator believes it: its heading prior replaced by ``heading_deg``."""
     return Frame(dataclasses.replace(frame.record, heading=float(heading_deg) % 360.0), frame.image)
-
-
-@functools.cache
-def _locate_takes_heading() -> bool:
-    from mlauvv.framework.evaluation.localize import locate
-
-    return "heading_sigma_deg" in inspect.signature(locate).parameters
 
 
 def request_fix(
@@ -53,63 +51,165 @@ def request_fix(
     heading_deg: float,
     heading_sigma_deg: float,
     scale_sigma: float = 0.0,
+    reach_m: float | None = None,
+    search: bool | None = None,
 ) -> Measurement:
-    """A fix of ``frame`` from ``pipeline`` (prior None: the whole reference)."""
+    """A fix of ``frame`` from ``pipeline`` (prior None: the whole reference); ``reach_m``: how
+    far from ``prior`` the frame may lie (k sigma of the prediction), for a heading search;
+    ``search``: search the heading (None: when 3 sigma exceeds ``SEARCH_ABOVE_DEG``)."""
     from mlauvv.framework.evaluation.localize import locate
 
-    searched = 3.0 * heading_sigma_deg > SEARCH_ABOVE_DEG
-    if _locate_takes_heading():  # the contract's keywords (the installed locate may predate it)
-        return locate(  # type: ignore[call-arg, unused-ignore]
+    searched = 3.0 * heading_sigma_deg > SEARCH_ABOVE_DEG if search is None else search
+    if searched and prior is not None and reach_m is not None:
+        return consistent_search(
             pipeline,
             frame,
             reference,
             prior,
+            heading_deg=heading_deg,
+            heading_sigma_deg=heading_sigma_deg,
+            reach_m=reach_m,
             window_m=window_m,
-            heading_deg=float(heading_deg) % 360.0,
-            # A heading known to +-30 deg is used as is (see SEARCH_ABOVE_DEG): the track and VO
-            # refine it; searching at every frame made it worse on the synthetic world.
-            heading_sigma_deg=float(heading_sigma_deg) if searched else 0.0,
-            scale_sigma=float(scale_sigma),
+            scale_sigma=scale_sigma,
         )
-    span = min(3.0 * heading_sigma_deg, 180.0)
-    if not searched:
-        return locate(
-            pipeline, with_heading(frame, heading_deg), reference, prior, window_m=window_m
-        )
-    # Coarse: headings HEADING_STEP_DEG apart over +-3 sigma (all around when unknown); fine: a
-    # quarter step around the best, then a parabola through the fine confidences.
-    n = min(MAX_HEADINGS, 2 * math.ceil(span / HEADING_STEP_DEG) + 1)
-    step = 360.0 / n if span >= 180.0 else HEADING_STEP_DEG
-    coarse = heading_deg + (np.arange(n) - (n - 1) / 2) * step
-    tries = {float(h): _at(pipeline, frame, reference, prior, window_m, h) for h in coarse}
-    best = max(tries, key=lambda h: _score(tries[h]))
-    if not tries[best].valid:
-        return tries[best]
-    fine = step / 4
-    for h in (best - 2 * fine, best - fine, best + fine, best + 2 * fine):
-        tries.setdefault(h, _at(pipeline, frame, reference, prior, window_m, h))
-    best = max(tries, key=lambda h: _score(tries[h]))
-    found = best
-    a, b, c = (_score(tries.get(best + d * fine, tries[best])) for d in (-1, 0, 1))
-    if np.isfinite([a, b, c]).all() and (a - 2 * b + c) < 0:
-        found += float(np.clip(0.5 * (a - c) / (a - 2 * b + c), -0.5, 0.5)) * fine
-    fix = tries[best]
-    # The sigma is a full coarse step: on the synthetic world the best confidence is a few
-    # degrees off often enough that a quarter step made the heading state confidently wrong.
-    extras = {**fix.extras, "heading_deg": found % 360.0, "heading_sigma_deg": step}
-    extras["headings_tried"], extras["heading_measured"] = len(tries), True
-    total = float(np.nansum([t.runtime_ms for t in tries.values()]))
+    return locate(
+        pipeline,
+        frame,
+        reference,
+        prior,
+        window_m=window_m,
+        heading_deg=float(heading_deg) % 360.0,
+        # A heading known to +-30 deg is used as is (see SEARCH_ABOVE_DEG): the track and VO
+        # refine it; searching at every frame made it worse on the synthetic world.
+        heading_sigma_deg=float(heading_sigma_deg) if searched else 0.0,
+        scale_sigma=float(scale_sigma),
+    )
+
+
+def consistent_search(
+    pipeline: Any,
+    frame: Frame,
+    reference: ReferenceMap,
+    prior: np.ndarray,
+    *,
+    heading_deg: float,
+    heading_sigma_deg: float,
+    reach_m: float,
+    window_m: float,
+    scale_sigma: float = 0.0,
+) -> Measurement:
+    """The heading within +-3 sigma (all round when unknown) whose match, *within ``reach_m``
+    of the prediction*, scores best: headings ``HEADING_STEP_DEG`` apart, then halving steps
+    around the best down to ``FINE_STEP_DEG``.
+
+    Each heading gets a window of its own turned footprint plus ``reach_m`` each side, so no
+    heading can win with a peak the position state rules out. Why: on the synthetic world's
+    street grid, the first frame of seed 42 turned by 90 deg scores 0.41 at 44 m from where the
+    drone is, against 0.37 for the true heading at 1.4 m, in a window of five footprints
+    (locate's own search took the 90 deg); within 15 m of the start (known to 5 m) the true
+    heading scores best on every one of the first 20 frames. Matches are compared by score
+    (the matcher's correlation): PSR, which the calibrated sigma uses, ranked a wrong heading
+    first on frame 0.
+    """
+    from mlauvv.framework.evaluation.localize import locate
+
+    span = min(3.0 * float(heading_sigma_deg), 180.0)
+    if span >= 180.0:
+        n = round(360.0 / HEADING_STEP_DEG)
+        step = 360.0 / n
+        coarse = [heading_deg + k * step for k in range(n)]
+    else:
+        step = HEADING_STEP_DEG
+        n = math.ceil(span / step)
+        coarse = [heading_deg + k * step for k in range(-n, n + 1)]
+    reach = max(float(reach_m), 0.0)
+    tries: dict[float, Measurement] = {}
+
+    def at(h: float) -> Measurement:
+        key = round(h % 360.0, 6)
+        if key not in tries:
+            side = footprint_side_m(
+                frame.camera, frame.altitude, h, 0.0, k=2.0, scale_sigma=scale_sigma
+            )
+            side = min(side + 2.0 * reach, window_m)
+            tries[key] = locate(
+                pipeline,
+                frame,
+                reference,
+                prior,
+                window_m=max(side, 1.0),
+                heading_deg=h % 360.0,
+                scale_sigma=float(scale_sigma),
+            )
+        return tries[key]
+
+    def score(h: float) -> float:
+        m = at(h)
+        # The square window leaves a turned, oblong footprint more room along its short side:
+        # a peak beyond the reach is no more allowed there than elsewhere.
+        far = m.valid and float(np.hypot(*(m.position - prior))) > reach + reference.gsd
+        return -np.inf if far else _score(m)
+
+    scores = [score(h) for h in coarse]
+    top = int(np.argmax(scores))
+    if not np.isfinite(scores[top]):
+        return at(coarse[top])
+    # The true heading's peak is narrow in heading (a street grid turned by a few degrees no
+    # longer lines up) and a false one's broad, so a coarse step can rank the false one first:
+    # the best REFINE_CANDIDATES coarse local maxima are all refined before one is chosen.
+    ring = span >= 180.0
+    seeds = [
+        i
+        for i in np.argsort(scores)[::-1]
+        if np.isfinite(scores[i]) and _local_max(scores, int(i), ring)
+    ][:REFINE_CANDIDATES]
+    finals = []
+    for i in seeds or [top]:
+        best, fine = coarse[i], step / 2.0
+        while fine >= FINE_STEP_DEG:
+            best = max((best - fine, best, best + fine), key=score)
+            fine /= 2.0
+        finals.append(best)
+    best = max(finals, key=score)
+    fix = at(best)
+    # The chosen heading matched once more over the state's own window: where its peak is the
+    # one within the reach, that is an ordinary fix, whose PSR (over the whole window, not a
+    # reach-sized box, which would make it low) gives the calibrated sigmas.
+    whole = locate(
+        pipeline, frame, reference, prior, window_m=window_m, heading_deg=best % 360.0,
+        scale_sigma=float(scale_sigma),
+    )  # fmt: skip
+    if whole.valid and np.hypot(*(whole.position - fix.position)) <= 2.0 * reference.gsd:
+        fix = whole
+    conf = max(float(fix.confidence), 1e-3) if np.isfinite(fix.confidence) else 1e-3
+    sigma = math.hypot(
+        HEADING_SIGMA_SCALE_DEG * conf**-HEADING_SIGMA_POWER, HEADING_SIGMA_FLOOR_DEG
+    )
+    extras = {
+        **fix.extras,
+        "heading_deg": best % 360.0,
+        "heading_sigma_deg": min(max(sigma, 2.0 * fine), 180.0),
+        "heading_measured": True,
+        "headings_tried": len(tries),
+        "reach_m": reach,
+    }
+    total = float(np.nansum([t.runtime_ms for t in (*tries.values(), whole)]))
     return fix.with_(extras=extras, runtime_ms=total)
 
 
-def _at(pipeline, frame, reference, prior, window_m, heading) -> Measurement:
-    from mlauvv.framework.evaluation.localize import locate
-
-    return locate(pipeline, with_heading(frame, heading), reference, prior, window_m=window_m)
+def _local_max(scores: list[float], i: int, ring: bool) -> bool:
+    """Is coarse heading ``i`` at least as good as its neighbours (around the circle if
+    ``ring``)?"""
+    n = len(scores)
+    near = [(i + d) % n for d in (-1, 1)] if ring else [j for j in (i - 1, i + 1) if 0 <= j < n]
+    return all(scores[i] >= scores[j] for j in near)
 
 
 def _score(m: Measurement) -> float:
-    return float(m.confidence) if m.valid and np.isfinite(m.confidence) else -np.inf
+    s = m.extras.get("score")
+    if not m.valid or s is None or not np.isfinite(s):
+        return -np.inf
+    return float(s)
 
 
 def turn_vector(d: np.ndarray, turn_deg: float) -> np.ndarray:

@@ -67,9 +67,14 @@ def correct_heading(heading: HeadingState, track: TrackHeading, fix: Measurement
         track.restart(fix.position, variance(fix))
         if found is not None:
             heading.reset(*found)
+            heading.measured()
         return
     if found is not None:
-        heading.update(*found)
+        if heading.update(*found):
+            heading.measured()
+            heading.refused = None
+        elif heading.recovering:
+            _refused_search(heading, *found)
     seen = track.add_fix(fix.position, variance(fix))
     if seen is None:
         return
@@ -84,6 +89,24 @@ def correct_heading(heading: HeadingState, track: TrackHeading, fix: Measurement
         track.pending = None
     else:
         track.pending = delta
+
+
+def _refused_search(heading: HeadingState, found_deg: float, sigma_deg: float) -> None:
+    """A heading search the state's gate refused: two in a row that agree (relative to the
+    state, which VO turns between them) say the state is what is wrong. Seen on synthetic
+    seed 42: after a 20 deg turn VO did not see, the searches of the doubt found the true
+    heading twice (27 deg off the state, 4.9 and 2.4 deg sigma) and the gate refused both by
+    less than a degree."""
+    delta = wrap180(found_deg - heading.mean)
+    agree = heading.refused is not None and abs(wrap180(delta - heading.refused)) < max(
+        3.0 * sigma_deg, 5.0
+    )
+    if agree:
+        heading.reset(found_deg, sigma_deg)
+        heading.measured()
+        heading.refused = None
+    else:
+        heading.refused = delta
 
 
 def check_reference_texture(ref: ReferenceMap) -> None:

@@ -33,7 +33,12 @@ from mlauvv.framework.navigation.gating import (
     innovation_gate,
     ungate,
 )
-from mlauvv.framework.navigation.heading import HeadingState, TrackHeading, wrap180
+from mlauvv.framework.navigation.heading import (
+    DOUBT_AFTER_MISSES,
+    HeadingState,
+    TrackHeading,
+    wrap180,
+)
 from mlauvv.framework.navigation.loop_helpers import (
     check_footprint,
     check_reference_texture,
@@ -148,7 +153,11 @@ class Navigator:
                 mean0 = self._start(frame, start)
                 self.start_ = mean0
                 self.fuser.initialize(mean0, np.eye(2) * cfg.init_sigma_m**2, rng=rng)
-                heading = HeadingState.start(frame.heading, cfg.heading_prior_sigma_deg)
+                heading = HeadingState.start(
+                    frame.heading,
+                    cfg.heading_prior_sigma_deg,
+                    recover_with_priors=cfg.recover_heading_with_priors,
+                )
                 w, h = footprint_m(frame.camera, frame.altitude)
                 track = TrackHeading(cfg.track_baseline * min(w, h))
             else:
@@ -213,6 +222,7 @@ class Navigator:
                 lost,
                 window,
                 heading,
+                k * sigma,
             )
             if lost is not None:
                 fix, candidate = confirm(
@@ -227,6 +237,9 @@ class Navigator:
                 candidate = None
             fix = innovation_gate(fix, prediction, predicted.covariance, cfg.gate_chi2)
             misses = 0 if fix.valid else misses + 1
+            heading.recheck = False  # one search per doubt
+            if misses == DOUBT_AFTER_MISSES and lost is None and heading.recovering:
+                heading.doubt()  # a wrong heading makes every fix miss: the next one searches
             status = self._timed(stage, "update", fuse_fix, self.fuser, fix, rng, cfg.init_sigma_m)
             correct_heading(heading, track, fix)
             est = self.fuser.estimate()
@@ -263,9 +276,15 @@ class Navigator:
         """VO between the frames as the navigator believes them; turns the heading state by the
         rotation it measured (or, when it fails, by the priors' change, with growing variance)."""
         cfg = self.config
-        turn_prior = 0.0
+        dt = frame.timestamp - prev.timestamp
+        step = dt if np.isfinite(dt) and dt > 0 else 1.0
+        prior_change = None
         if finite(prev.heading) and finite(frame.heading):
-            turn_prior = wrap180(frame.heading - prev.heading)
+            prior_change = wrap180(frame.heading - prev.heading)
+        floor_var = (cfg.coast_heading_sigma_dps * step) ** 2
+        turn_prior, turn_var, unseen = heading.prior_turn(
+            prior_change, *heading.turn_model(step, cfg.coast_heading_sigma_dps), step, floor_var
+        )
         pair = (with_heading(prev, heading.mean), with_heading(frame, heading.mean + turn_prior))
         meas = self._contain(faults, frame, "vo", self._vo_name, stage, self.vo.estimate, *pair)
         if meas is None:
@@ -281,13 +300,17 @@ class Navigator:
                     reason=f"no overlap: a {dist:.0f} m displacement exceeds the "
                     f"{min(w, h):.0f} m footprint",
                 )
-        dt = frame.timestamp - prev.timestamp
         if meas.valid:
-            turn = meas.extras.get("dheading_deg", turn_prior)
-            heading.predict(turn if finite(turn) else turn_prior, cfg.vo_heading_sigma_deg**2)
+            turn = meas.extras.get("dheading_deg")
+            if finite(turn):
+                heading.prior_jitter(prior_change, turn)
+                heading.turned(turn, step, cfg.vo_heading_sigma_deg**2)
+            elif heading.recovering:
+                heading.coast(turn_prior, turn_var, step, unseen)
+            else:
+                heading.predict(turn_prior, cfg.vo_heading_sigma_deg**2)
             return widen_by_heading(meas, heading.sigma)
-        step = dt if np.isfinite(dt) and dt > 0 else 1.0
-        heading.predict(turn_prior, (cfg.coast_heading_sigma_dps * step) ** 2)
+        heading.coast(turn_prior, turn_var, step, unseen)
         return meas
 
     def _coast(
@@ -364,7 +387,7 @@ class Navigator:
             raise DataError(f"navigator: start position {s.tolist()} is not finite")
         return s
 
-    def _fix(self, frame, ref, prediction, name, faults, stage, lost, window, heading):
+    def _fix(self, frame, ref, prediction, name, faults, stage, lost, window, heading, reach):
         cfg = self.config
 
         def locate():
@@ -375,8 +398,10 @@ class Navigator:
                 None if lost is not None else prediction,  # lost: search the whole reference
                 window_m=window,
                 heading_deg=heading.mean,
-                heading_sigma_deg=heading.sigma,
+                heading_sigma_deg=heading.search_sigma,
                 scale_sigma=cfg.scale_sigma,
+                reach_m=reach if heading.recovering else None,
+                search=heading.needs_search,
             )
 
         fix = self._contain(faults, frame, "fix", name, stage, locate)
