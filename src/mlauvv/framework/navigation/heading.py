@@ -162,10 +162,20 @@ class HeadingState:
     ) -> HeadingState:
         """From a heading prior (None or NaN: unknown)."""
         r = min(prior_sigma_deg, UNKNOWN_SIGMA_DEG) ** 2
-        kw = {"prior_var": r, "prior_max_var": r, "recover_with_priors": recover_with_priors}
         if prior_deg is None or not math.isfinite(prior_deg):
-            return cls(has_priors=False, **kw)
-        return cls(float(prior_deg) % 360.0, r, **kw)
+            return cls(
+                prior_var=r,
+                prior_max_var=r,
+                has_priors=False,
+                recover_with_priors=recover_with_priors,
+            )
+        return cls(
+            float(prior_deg) % 360.0,
+            r,
+            prior_var=r,
+            prior_max_var=r,
+            recover_with_priors=recover_with_priors,
+        )
 
     def update_prior(self, prior_deg: float | None) -> bool:
         """Take a frame's heading prior, with the adapted prior noise, where it says more than
