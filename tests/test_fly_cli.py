@@ -61,6 +61,12 @@ def test_single_best_is_chosen_on_a_training_table(tmp_path):
         (["--vo", "nosuchvo"], "nosuchvo"),
         (["--q", "3.5"], "q"),
         (["--particles", "1"], "n_particles"),
+        (["--nav-param", "nosuch=1"], "nosuch: no such navigator parameter"),
+        (["--nav-param", "coast_frames=2.5"], "coast_frames=2.5: expected an integer"),
+        (["--nav-param", "recover_heading_with_priors=3"], "expected true or false"),
+        (["--nav-param", "heading_prior_sigma_deg=5"], "given by its own option"),
+        (["--nav-param", "init_sigma_m=-1"], "init_sigma_m must be positive"),
+        (["--nav-param", "coast_frames"], "expected NAME=VALUE"),
     ],
 )
 def test_bad_options_give_one_message_naming_the_culprit(argv, culprit, capsys):
@@ -120,3 +126,23 @@ def test_reasons_without_a_fix_are_counted_by_kind_not_by_their_numbers():
     )
     assert reason_kind("gated: innovation 1.2e3 > 13.8") == "gated"
     assert reason_kind("too few inliers") == "too few inliers"
+
+
+def test_navigator_parameters_reach_the_loop_typed():
+    from mlauvv.framework.navigation.config import navigator_config
+
+    cfg = navigator_config(
+        {"recover_heading_with_priors": True, "coast_frames": 5, "relocalize_after": "none",
+         "reloc_min_margin": 0},
+        window_m=None,
+    )  # fmt: skip
+    assert cfg.recover_heading_with_priors is True and cfg.coast_frames == 5
+    assert cfg.relocalize_after is None and cfg.window_m is None
+    assert cfg.reloc_min_margin == 0.0 and isinstance(cfg.reloc_min_margin, float)
+
+
+def test_fly_takes_navigator_parameters(capsys):
+    argv = ["fly", "synthetic:1:small:6", "--nav-param", "recover_heading_with_priors=true",
+            "--nav-param", "relocalize_after=none", "--json"]  # fmt: skip
+    assert main(argv) == 0
+    assert json.loads(capsys.readouterr().out)["frames"] == 6

@@ -19,6 +19,7 @@ from mlauvv.framework.core.registry import registries
 from mlauvv.framework.core.types import Flight
 from mlauvv.framework.core.validate import check_particles
 from mlauvv.framework.evaluation.localize import ROBUST_DEFAULT_PIPELINE
+from mlauvv.framework.navigation.config import navigator_config
 from mlauvv.framework.navigation.fly import (
     FlyConfig,
     FlyResult,
@@ -29,7 +30,6 @@ from mlauvv.framework.navigation.fly import (
 from mlauvv.framework.navigation.navigator import (
     CHI2_2DOF_999,
     FixedChooser,
-    NavigatorConfig,
     SelectorChooser,
 )
 
@@ -271,6 +271,12 @@ def fly(
         30.0, help="1-sigma error of the heading priors (deg); the heading state starts with it."
     ),
     min_confidence: float = typer.Option(0.0, help="Fixes with lower confidence are gated out."),
+    nav_param: list[str] = typer.Option(
+        None,
+        "--nav-param",
+        help="Navigator parameter NAME=VALUE (repeatable; NavigatorConfig's fields, "
+        "docs/navigation.md), e.g. recover_heading_with_priors=true.",
+    ),
     gate_chi2: float = typer.Option(
         CHI2_2DOF_999,
         help="Innovation gate: reject fixes whose squared Mahalanobis distance to the "
@@ -297,7 +303,8 @@ def fly(
         q=q,
         particles=particles,
         seed=seed,
-        navigator=NavigatorConfig(
+        navigator=navigator_config(
+            parse_params(nav_param, "--nav-param", "recover_heading_with_priors=true"),
             window_m=window_m,
             heading_prior_sigma_deg=heading_sigma,
             min_confidence=min_confidence,

@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
+from typing import Any
 
 from mlauvv.errors import ConfigError
 from mlauvv.framework.navigation.gating import CHI2_2DOF_999
@@ -140,3 +141,38 @@ class NavigatorConfig:
             int(self.relocalize_after) != self.relocalize_after or self.relocalize_after < 1
         ):
             raise ConfigError("navigator: relocalize_after must be an integer >= 1 or None")
+
+
+def navigator_config(
+    params: dict[str, Any], *, option: str = "--nav-param", **given: Any
+) -> NavigatorConfig:
+    """A :class:`NavigatorConfig` from ``given`` (a command's own options) plus ``params``
+    (``NAME=VALUE`` pairs already converted by the CLI), each name and value checked against
+    the field's type so that a typo or a wrong type is one line, not a silent default."""
+    defaults = NavigatorConfig()
+    optional = {f.name for f in fields(NavigatorConfig) if "None" in str(f.type)}
+    names = [f.name for f in fields(NavigatorConfig)]
+    out = dict(given)
+    for key, value in params.items():
+        if key not in names:
+            raise ConfigError(
+                f"{option} {key}: no such navigator parameter (known: {', '.join(names)})"
+            )
+        if key in given:
+            raise ConfigError(f"{option} {key}: given by its own option of this command")
+        default = getattr(defaults, key)
+        if isinstance(value, str) and value.lower() == "none" and key in optional:
+            out[key] = None
+        elif isinstance(default, bool):
+            if not isinstance(value, bool):
+                raise ConfigError(f"{option} {key}={value}: expected true or false")
+            out[key] = value
+        elif isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(f"{option} {key}={value}: expected a number")
+        elif isinstance(default, int):
+            if value != int(value):
+                raise ConfigError(f"{option} {key}={value}: expected an integer")
+            out[key] = int(value)
+        else:
+            out[key] = float(value)
+    return NavigatorConfig(**out)
