@@ -97,6 +97,31 @@ def test_measurement_covariance_must_be_symmetric_psd():
         Measurement(position=[0.0, 0.0], covariance=[[1.0, 0.0], [0.0, -1.0]], source="x")
     m = Measurement(position=[1.0, 2.0], covariance=np.eye(2), source="x")
     assert m.position.dtype == float and m.covariance.shape == (2, 2)
+    bad = {
+        "indefinite": [[1.0, 2.0], [2.0, 1.0]],
+        "asymmetric": [[1.0, 0.5], [0.0, 1.0]],
+        "non-finite": [[1.0, np.nan], [np.nan, 1.0]],
+        "infinite": [[np.inf, 0.0], [0.0, 1.0]],
+    }
+    for why, cov in bad.items():
+        with pytest.raises(InputError, match="positive semi-definite"):
+            Measurement(position=[0.0, 0.0], covariance=cov, source=why)
+    # Singular but PSD (a fix known along one axis only), and rounding-level asymmetry: fine.
+    for cov in ([[1.0, 1.0], [1.0, 1.0]], [[4.0, 0.3 + 1e-15], [0.3, 2.0]], [[1e6, 0], [0, 0]]):
+        Measurement(position=[0.0, 0.0], covariance=cov, source="ok")
+    rng = np.random.default_rng(3)
+    for _ in range(200):  # the closed form agrees with numpy's eigenvalues away from 0
+        a = rng.normal(size=(2, 2)) * 10.0 ** rng.integers(-3, 4)
+        cov = a @ a.T if rng.random() < 0.5 else a + a.T
+        lam = np.linalg.eigvalsh(cov).min()
+        if abs(lam) < 1e-9 * np.abs(cov).max():
+            continue
+        ok = lam > 0
+        try:
+            Measurement(position=[0.0, 0.0], covariance=cov, source="r")
+            assert ok, cov
+        except InputError:
+            assert not ok, cov
 
 
 def test_measurement_status_follows_valid_and_must_agree_with_it():

@@ -267,6 +267,20 @@ replay can re-gate it; ``relocalised`` a confirmed whole-reference fix that re-s
 _VALID_STATUSES = {"ok": True, "relocalised": True, "invalid": False, "gated": False}
 
 
+def _symmetric_psd_2x2(cov: np.ndarray) -> bool:
+    """Finite, symmetric (to 1e-9 relative) and positive semi-definite, in scalar arithmetic:
+    the loop builds tens of measurements a frame, and numpy's allclose + eigvalsh on a 2x2
+    cost about 1 ms of CPU a frame there (closed-form smallest eigenvalue instead)."""
+    a, b, c, d = (float(v) for v in cov.ravel())
+    if not all(math.isfinite(v) for v in (a, b, c, d)):
+        return False
+    # The tolerance np.allclose(cov, cov.T, atol=1e-9 (1 + max|cov|)) had (its rtol 1e-5 too).
+    if abs(b - c) > 1e-9 * (1.0 + max(abs(a), abs(b), abs(c), abs(d))) + 1e-5 * abs(c):
+        return False
+    m = 0.5 * (b + c)
+    return 0.5 * (a + d) - math.hypot(0.5 * (a - d), m) >= -1e-12 * (1.0 + abs(a) + abs(d))
+
+
 @dataclass(frozen=True)
 class Measurement:
     """One estimate produced by an algorithm.
@@ -309,16 +323,12 @@ class Measurement:
                 raise InputError(f"measurement from {self.source!r}: covariance must be 2x2")
             object.__setattr__(self, "covariance", cov)
         if self.valid:
-            if not np.all(np.isfinite(pos)):
+            if not (math.isfinite(pos[0]) and math.isfinite(pos[1])):
                 raise InputError(
                     f"measurement from {self.source!r}: a valid measurement has a non-finite "
                     f"position {pos.tolist()}; mark it invalid with a reason instead"
                 )
-            if cov is not None and (
-                not np.all(np.isfinite(cov))
-                or not np.allclose(cov, cov.T, atol=1e-9 * (1 + np.abs(cov).max()))
-                or np.linalg.eigvalsh(0.5 * (cov + cov.T)).min() < 0
-            ):
+            if cov is not None and not _symmetric_psd_2x2(cov):
                 raise InputError(
                     f"measurement from {self.source!r}: covariance is not symmetric "
                     "positive semi-definite"
