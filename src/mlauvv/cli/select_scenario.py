@@ -128,7 +128,7 @@ def _judge_model(scen, path: Path, json_out: Path | None) -> None:
     cols = predict_columns(m.selector, scen, rows, scenario_features(m, scen))
     feats = m.selector_name not in NO_FEATURES
     charged = scen.charged(rows, cols, features=feats, schedule=m.schedule)
-    sbs, vbs = float(scen.cost.mean(axis=0).min()), float(scen.cost.min(axis=1).mean())
+    _, sbs, vbs = scen.sbs_vbs()
     gap = closed_gap(sbs, vbs, float(charged.mean()))
     solved = int(scen.solved(rows, charged).sum())
     console.print(

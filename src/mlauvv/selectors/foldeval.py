@@ -245,11 +245,10 @@ def evaluate_scenario(
         raise DataError(f"scenario {scen.scenario_id}: needs at least 2 folds, has {folds.size}")
     t_all = time.perf_counter()
     n = len(scen)
-    sbs_j = int(np.argmin(scen.cost.mean(axis=0)))
+    sbs_j, sbs_mean, vbs_mean = scen.sbs_vbs()
     all_rows = np.arange(n)
     sbs_cost = scen.cost[:, sbs_j]
     vbs_cost = scen.cost.min(axis=1)
-    sbs_mean, vbs_mean = float(sbs_cost.mean()), float(vbs_cost.mean())
     params = params or {}
     search = dict(schedule_search or {})
     scores = []

@@ -101,6 +101,13 @@ class Scenario:
         return len(self.instances)
 
     # -- what a choice costs ---------------------------------------------------------------
+    def sbs_vbs(self) -> tuple[int, float, float]:
+        """``(column of the single best solver, its mean cost, the virtual best's mean cost)``
+        over all instances (the ASlib/LLAMA convention; an SBS picked on training folds only
+        makes gaps look better)."""
+        j = int(np.argmin(self.cost.mean(axis=0)))
+        return j, float(self.cost[:, j].mean()), float(self.cost.min(axis=1).mean())
+
     def charged(
         self,
         rows: np.ndarray,
