@@ -14,6 +14,7 @@ import cv2
 import numpy as np
 import pytest
 
+from cli_helpers import one_error_line
 from mlauvv.cli import main
 from mlauvv.datasets import load_flight, write_flight_folder
 from mlauvv.datasets.folder import PosesOutsideReferenceWarning, check_frames
@@ -40,16 +41,7 @@ def folder(tmp_path, rng) -> Path:
 
 
 def cli_error(capsys, *argv: str) -> str:
-    """Run the CLI expecting failure: exit 2, one ``error:`` line, no traceback; that line."""
-    capsys.readouterr()
-    rc = main(list(argv))
-    out = capsys.readouterr()
-    assert rc == 2, out
-    assert "Traceback" not in out.err + out.out
-    lines = out.err.strip().splitlines()
-    assert len(lines) == 1, out.err
-    assert lines[0].startswith("error: ")
-    return lines[0]
+    return one_error_line(capsys, argv)
 
 
 def info_error(capsys, folder: Path) -> str:

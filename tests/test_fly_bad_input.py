@@ -14,6 +14,7 @@ import cv2
 import numpy as np
 import pytest
 
+from cli_helpers import one_error_line as one_line_error
 from mlauvv.cli import main
 from mlauvv.datasets.folder import load_flight, write_flight_folder
 from mlauvv.datasets.synthetic import render_flight
@@ -48,17 +49,6 @@ def copy_with_reference(src: Path, dst: Path, half_w: float, half_h: float) -> t
     world = (g, 0.0, 0.0, -g, west + g / 2, north - g / 2)
     png.with_suffix(".pgw").write_text("\n".join(repr(v) for v in world) + "\n")
     return w, h
-
-
-def one_line_error(capsys, argv: list[str]) -> str:
-    capsys.readouterr()
-    code = main([str(a) for a in argv])
-    out = capsys.readouterr()
-    assert code == 2, out
-    lines = out.err.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("error: "), out.err
-    assert "Traceback" not in out.err + out.out
-    return lines[0]
 
 
 def test_a_frame_whose_footprint_exceeds_the_whole_reference_is_one_line(folder, tmp_path, capsys):

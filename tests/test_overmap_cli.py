@@ -11,6 +11,7 @@ import cv2
 import numpy as np
 import pytest
 
+from cli_helpers import one_error_line as cli_error
 from mlauvv.cli import main
 from mlauvv.datasets import load_flight
 from mlauvv.datasets.overmap import render_overmap
@@ -58,17 +59,6 @@ def render(tmp_path: Path, pair, *extra: str) -> tuple[int, Path]:
         ]
     )
     return code, out
-
-
-def cli_error(capsys, argv: list[str]) -> str:
-    capsys.readouterr()
-    code = main([str(a) for a in argv])
-    out = capsys.readouterr()
-    assert code == 2, out
-    lines = out.err.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("error: "), out.err
-    assert "Traceback" not in out.err + out.out
-    return lines[0]
 
 
 def test_render_fly_and_evaluate_a_flight_folder_end_to_end(tmp_path, pair, capsys):
