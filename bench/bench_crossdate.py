@@ -18,10 +18,15 @@ vignetting, exposure wander); the NAIP camera is 360x288 px with fx = 240 px (90
 600 m).
 
 Per flight (150 frames, 20 m/s, one a second): ``evaluate_flight`` runs every pipeline on every
-5th frame (``--cv-stride``) from a prior 20 m off the truth (CV rows: a frame counts when its fix
-is valid and within 15 m), and ``run_fly`` flies all frames with ``mlauvv fly``'s defaults (row
-"fused (fly defaults)", with its VO-alone track and the share of frames that got a valid fix
-beneath it: a fused figure with no fixes is dead reckoning from the true start). The window of the CV rows is the
+5th frame (``--cv-stride``) from a prior 20 m off the truth (CV rows: a standalone fix per frame,
+as ``mlauvv evaluate`` makes it; a frame counts when its fix is valid and within 15 m). The CV
+rows search the headings the frame's heading prior allows: +-3 sigma of the render's stated
+prior error (3 deg; ``--cv-heading-sigma`` to force one, 0: the prior taken as exact, one match
+per fix, as before). ``run_fly`` flies all frames with ``mlauvv fly``'s defaults (row
+"fused (fly defaults)", with its VO-alone track, the share of frames whose fix as the navigator
+made it (its own window and heading, before the innovation gate) is valid and within 15 m, and
+the share of frames that got a valid fix: a fused figure with no fixes is dead reckoning from
+the true start). The window of the CV rows is the
 frame's footprint plus the prior offset (``--window-m`` to force one), because the pipelines'
 200 m default is smaller than the footprint from 300 m up; row "fused (window = CV's)" flies
 with that window too. Pipelines: the paper's nine, one pipeline for every other registered
@@ -182,6 +187,15 @@ def fly_configs(window: float) -> list[tuple[str, FlyConfig]]:
     return out
 
 
+def cv_heading_sigma(flight, forced: float | None) -> float:
+    """The heading sigma the CV rows search with: ``forced``, else the render's stated heading
+    prior error (its metadata; the synthetic flights use the overmap default's)."""
+    if forced is not None:
+        return float(forced)
+    stated = flight.metadata.get("heading_prior_std_deg")
+    return float(stated if stated is not None else make_overmap_config().heading_prior_std_deg)
+
+
 def share_within(err: np.ndarray) -> float:
     err = np.asarray(err, float)
     return float(np.mean(np.where(np.isfinite(err), err, np.inf) <= WITHIN_M))
@@ -235,6 +249,7 @@ def run(args) -> None:
                     _, a, b = pair.split("-")
                     flight = naip_flight(data, a, b, alt, seed, args.frames)
                 window = args.window_m or footprint_window_m(flight)
+                sigma_h = cv_heading_sigma(flight, args.cv_heading_sigma)
                 if pair == "synthetic":
                     corridor(flight, window)
                 table = evaluate_flight(
@@ -243,6 +258,7 @@ def run(args) -> None:
                     prior_offset_m=PRIOR_OFFSET_M,
                     seed=seed,
                     window_m=window,
+                    heading_sigma_deg=sigma_h,
                     n_workers=1,
                     frames=range(0, len(flight), args.cv_stride),
                 )
@@ -261,20 +277,29 @@ def run(args) -> None:
                     if label == "fused (fly defaults)":
                         vo = np.hypot(*(a["vo"] - a["truth"]).T)
                         cv_hits[("  VO alone (fly)", col)].append(share_within(vo))
+                        fix = np.hypot(*(a["fix"] - a["truth"]).T)
+                        cv_hits[("  fixes within 15 m (fly)", col)].append(share_within(fix))
                         valid = np.mean([m.valid for m in res.log.fixes])
                         cv_hits[("  frames with a fix (fly)", col)].append(float(valid))
                 print(
                     f"  {col} seed {seed}: {time.perf_counter() - t0:.1f} s "
-                    f"(window {window:.0f} m)",
+                    f"(window {window:.0f} m, CV heading sigma {sigma_h:g} deg)",
                     flush=True,
                 )
     cols = list(dict.fromkeys(c for (_, c) in cv_hits))
     flown = [label for label, _ in fly_configs(1.0)]
-    rows = [*pipes, flown[0], "  VO alone (fly)", "  frames with a fix (fly)", *flown[1:]]
+    rows = [
+        *pipes,
+        flown[0],
+        "  VO alone (fly)",
+        "  fixes within 15 m (fly)",
+        "  frames with a fix (fly)",
+        *flown[1:],
+    ]
     print(
         f"\nshare of frames within {WITHIN_M:g} m (%), mean over seeds {args.seeds}, "
         f"{args.frames} frames each; CV rows: evaluate_flight on every {args.cv_stride}th "
-        f"frame; fused rows: run_fly over all frames, chooser {fly_default}"
+        f"frame, headings searched within 3 sigma of the prior; fused rows: run_fly over all frames, chooser {fly_default}"
     )
     w = max(len(r) for r in rows) + 1
     cw = max(9, *(len(c) + 1 for c in cols))
@@ -313,6 +338,12 @@ def main() -> None:
     ap.add_argument("-p", "--pipelines", default="", help="more pipelines or presets")
     ap.add_argument("--only", action="store_true", help="only the -p pipelines")
     ap.add_argument("--window-m", type=float, default=None, help="CV search window (m)")
+    ap.add_argument(
+        "--cv-heading-sigma",
+        type=float,
+        default=None,
+        help="heading sigma (deg) of the CV rows' fixes (default: the render's stated error)",
+    )
     ap.add_argument("--data", default=None, help="data folder holding naip/")
     ap.add_argument("--long", action="store_true", help="seeds 1,2,3 and CV on every frame")
     args = ap.parse_args()

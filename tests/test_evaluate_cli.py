@@ -81,6 +81,7 @@ def test_prints_table_1_and_writes_the_performance_table(capsys, folder, tmp_pat
         (["--seed", "7"], {"seed": 7}),
         (["--prior-offset-m", "45"], {"prior_offset_m": 45.0}),
         (["--window", "150"], {"window_m": 150.0}),
+        (["--heading-sigma-deg", "5"], {"heading_sigma_deg": 5.0}),
     ],
 )
 def test_options_reach_the_evaluation(capsys, folder, tmp_path, options, kwargs):
@@ -136,6 +137,8 @@ def test_a_synthetic_flight_can_be_named_instead_of_a_folder(capsys, tmp_path):
         (["--stride", "0"], "--stride must be >= 1"),
         (["--prior-offset-m", "-1"], "prior offset must be >= 0"),
         (["--window", "0"], "search window must be > 0"),
+        (["--heading-sigma-deg", "-1"], "heading sigma must be >= 0 degrees"),
+        (["--heading-sigma-deg", "nan"], "heading sigma must be >= 0 degrees"),
     ],
 )
 def test_bad_options_are_one_line_errors_with_exit_code_2(capsys, folder, args, message):
@@ -169,3 +172,28 @@ def test_a_frame_without_heading_prior_is_named_before_anything_runs(capsys, fol
     assert code == 2
     assert "heading prior missing" in err and flight.records[1].name in err
     assert "mean err" not in stdout
+
+
+def test_a_stated_heading_error_makes_each_fix_search_the_heading(folder):
+    """Heading priors 8 deg off: taken as exact, most fixes of the small flight land 25-90 m
+    away (the frame is matched turned by 8 deg); with a stated error of 4 deg (a +-12 deg
+    search) every fix finds the heading back (to 4 deg of the unshifted prior) and lies within
+    2 m."""
+    from mlauvv.framework.evaluation.pipeline import Pipeline
+
+    pipe = "gauss+none+gradorient"
+    flight = load_flight(folder)
+    off = flight.with_records(
+        [dataclasses.replace(r, heading=(r.heading + 8.0) % 360.0) for r in flight.records]
+    )
+    exact = evaluate_flight(off, [pipe], n_workers=1, prior_offset_m=5.0)
+    searched = evaluate_flight(off, [pipe], n_workers=1, prior_offset_m=5.0, heading_sigma_deg=4.0)
+    assert (exact["error_m"] > 20.0).sum() >= 3
+    assert searched["valid"].all() and (searched["error_m"] <= 2.0).all()
+    for i, rec in enumerate(flight.records):
+        m = Pipeline.from_spec(pipe).locate(
+            off[i], off.reference, off[i].position, heading_sigma_deg=4.0
+        )
+        assert m.extras["heading_measured"]
+        # rec.heading: the unshifted prior, itself about 1 deg (std) off the truth
+        assert abs((m.extras["heading_deg"] - rec.heading + 180.0) % 360.0 - 180.0) <= 4.0

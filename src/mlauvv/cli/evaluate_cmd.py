@@ -119,6 +119,12 @@ def evaluate_command(
     window: float = typer.Option(
         DEFAULT_WINDOW_M, "--window", help="Side of the search window around the prior (m)."
     ),
+    heading_sigma: float = typer.Option(
+        0.0,
+        "--heading-sigma-deg",
+        help="Stated 1-sigma error of the frames' heading priors (deg): each fix searches "
+        "+-3 sigma of headings (0: the prior is used as exact, one match per fix).",
+    ),
     limit: int = typer.Option(None, "--limit", help="Evaluate at most N frames."),
     stride: int = typer.Option(1, "--stride", help="Evaluate every K-th frame."),
     batch_size: int = typer.Option(None, "--batch-size", help="Frames per task."),
@@ -128,7 +134,11 @@ def evaluate_command(
     source = parse_flight_source(flight)
     specs = expand_pipelines(pipelines)
     check_options(
-        prior_offset_m=prior_offset, window_m=window, n_workers=workers, batch_size=batch_size
+        prior_offset_m=prior_offset,
+        window_m=window,
+        n_workers=workers,
+        batch_size=batch_size,
+        heading_sigma_deg=heading_sigma,
     )
     fl = source.open()
     from mlauvv.datasets.folder import flight_files
@@ -136,11 +146,11 @@ def evaluate_command(
     safeio.check_outputs({"--out": out}, inputs=flight_files(fl), force=force)
     with safeio.claim_outputs([out]), safeio.graceful_interrupts():
         _evaluate(fl, source, specs, out, scheduler, workers, prior_offset, seed, window, limit,
-                  stride, batch_size)  # fmt: skip
+                  stride, batch_size, heading_sigma)  # fmt: skip
 
 
 def _evaluate(fl, source, specs, out, scheduler, workers, prior_offset, seed, window, limit,
-              stride, batch_size) -> None:  # fmt: skip
+              stride, batch_size, heading_sigma=0.0) -> None:  # fmt: skip
     positions = _frame_positions(len(fl), limit, stride)
     total = len(fl) if positions is None else len(positions)
     err_console.print(
@@ -155,6 +165,7 @@ def _evaluate(fl, source, specs, out, scheduler, workers, prior_offset, seed, wi
             prior_offset_m=prior_offset,
             seed=seed,
             window_m=window,
+            heading_sigma_deg=heading_sigma,
             frames=positions,
             scheduler=scheduler,
             n_workers=workers,

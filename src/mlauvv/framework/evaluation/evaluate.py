@@ -53,6 +53,7 @@ class EvalJob:
     seed: int
     window_m: float
     source: FlightSource | None = None
+    heading_sigma_deg: float = 0.0
 
 
 def prior_for(record: FrameRecord, seed: int, offset_m: float) -> np.ndarray:
@@ -82,7 +83,13 @@ def _rows(job: EvalJob, frames: Flight, pipes: Sequence[Pipeline]) -> list[dict[
         prior = prior_for(frame.record, job.seed, job.prior_offset_m)
         truth = np.asarray(frame.position, dtype=float)
         for pipe in pipes:
-            m = pipe.locate(frame, reference, prior, window_m=job.window_m)
+            m = pipe.locate(
+                frame,
+                reference,
+                prior,
+                window_m=job.window_m,
+                heading_sigma_deg=job.heading_sigma_deg,
+            )
             err = float(np.hypot(*(m.position - truth))) if m.valid else math.nan
             rows.append(
                 {
@@ -145,10 +152,13 @@ def check_options(
     window_m: float = DEFAULT_WINDOW_M,
     n_workers: int | None = None,
     batch_size: int | None = None,
+    heading_sigma_deg: float = 0.0,
 ) -> None:
     """:class:`ConfigError` for an option of :func:`evaluate_flight` out of range."""
     if not (math.isfinite(prior_offset_m) and prior_offset_m >= 0):
         raise ConfigError(f"prior offset must be >= 0 metres, got {prior_offset_m!r}")
+    if not (math.isfinite(heading_sigma_deg) and heading_sigma_deg >= 0):
+        raise ConfigError(f"heading sigma must be >= 0 degrees, got {heading_sigma_deg!r}")
     if not (math.isfinite(window_m) and window_m > 0):
         raise ConfigError(f"search window must be > 0 metres, got {window_m!r}")
     if n_workers is not None and int(n_workers) < 1:
@@ -164,6 +174,7 @@ def evaluate_flight(
     prior_offset_m: float = DEFAULT_PRIOR_OFFSET_M,
     seed: int = 0,
     window_m: float = DEFAULT_WINDOW_M,
+    heading_sigma_deg: float = 0.0,
     frames: Sequence[int] | None = None,
     scheduler: Any = None,
     n_workers: int | None = None,
@@ -176,16 +187,28 @@ def evaluate_flight(
     (default all). ``scheduler`` is a Dask address (``tcp://HOST:PORT``) or a
     ``dask.distributed.Client``; otherwise ``n_workers`` local processes (None: one per core,
     1: in this process). ``progress(done, total)`` is called as frames complete.
+
+    ``heading_sigma_deg``: the stated 1-sigma error of the frames' heading priors; each fix
+    then searches the headings within +-3 sigma (``locate``'s search). 0 (the default) uses
+    the prior as exact: one match per fix, the paper's pipelines as the paper ran them. On
+    NAIP renders whose priors are 3 deg off (std), a prior 3-7 deg off was what failed the
+    fixes that failed (dev seeds 3-4 at 600 m: 72-77 % within 15 m, 97-100 % searched).
     """
     specs = tuple(expand_pipelines(pipelines))
     check_options(
-        prior_offset_m=prior_offset_m, window_m=window_m, n_workers=n_workers, batch_size=batch_size
+        prior_offset_m=prior_offset_m,
+        window_m=window_m,
+        n_workers=n_workers,
+        batch_size=batch_size,
+        heading_sigma_deg=heading_sigma_deg,
     )
     source = flight if isinstance(flight, FlightSource) else source_of(flight)
     fl = flight.open() if isinstance(flight, FlightSource) else flight
     records = fl.records if frames is None else [fl.records[int(i)] for i in frames]
     _check_flight(fl, records)
-    job = EvalJob(specs, float(prior_offset_m), int(seed), float(window_m), source)
+    job = EvalJob(
+        specs, float(prior_offset_m), int(seed), float(window_m), source, float(heading_sigma_deg)
+    )
     total = len(records)
     if total == 0:
         return PerformanceTable.empty()
