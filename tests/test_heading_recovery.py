@@ -41,10 +41,38 @@ def test_priors_are_taken_for_noise_only_when_their_changes_disagree_with_vo():
     sensor = HeadingState(90.0, 1.0)
     for d in np.random.default_rng(1).normal(0.0, 1.4, 20):  # a 1 deg compass
         sensor.prior_jitter(2.0 + float(d), 2.0)
-    assert not sensor.recovering  # the plain rules, as before
-    assert not _jittery(HeadingState(90.0, 1.0)).recovering  # off by default with priors
-    assert _jittery(HeadingState(90.0, 1.0, recover_with_priors=True)).recovering
+    assert not sensor.recovering and sensor.sensor  # the plain rules, as before
+    assert _jittery(HeadingState(90.0, 1.0)).recovering  # on by default
+    assert not _jittery(HeadingState(90.0, 1.0, recover_with_priors=False)).recovering
     assert HeadingState.start(None, 30.0).recovering  # no priors at all
+
+
+def test_a_smooth_track_prior_is_no_noise_though_vo_sees_the_airframe_yaw():
+    # A GPS-track prior (Seneca): the track barely changes between frames while VO sees the
+    # airframe yaw +-15 deg, alternating, and at a few strip turns the two disagree by
+    # 60-150 deg (track lag, a false VO rotation). By RMS that is as noisy as 30 deg white
+    # priors (42 deg); by its median (15 deg) it is not.
+    h = HeadingState(90.0, 1.0)
+    rng = np.random.default_rng(2)
+    for k in range(100):
+        vo = 15.0 * (-1) ** k + rng.normal(0.0, 3.0)
+        track = rng.normal(0.0, 2.0) + (rng.choice([-1, 1]) * 150.0 if k % 10 == 9 else 0.0)
+        h.prior_jitter(track, vo)
+        assert not h.recovering, k
+    d = np.array(h.jitter_abs)
+    assert np.sqrt(np.mean(d**2)) > 42.0  # an RMS test would call it noise
+
+
+def test_priors_not_yet_judged_are_weighed_by_their_configured_noise():
+    # Synthetic seed 45: VO failed on 7 of the first 12 frames, before the priors' changes
+    # could be judged against VO's turns; taken as turns, 30 deg-noise priors turned the
+    # state by -39, +26, +49 deg. Weighed by the configured 30 deg, they barely move it.
+    h = HeadingState.start(90.0, 30.0)
+    assert not h.recovering and not h.sensor
+    turn, _, unseen = h.prior_turn(-39.0, 0.0, 0.5**2, 0.23, 0.3**2)
+    assert abs(turn) < 2.0 and unseen > 0.9 * 0.5**2
+    legacy = HeadingState.start(90.0, 30.0, recover_with_priors=False)
+    assert legacy.prior_turn(-39.0, 0.0, 0.5**2, 0.23, 0.3**2)[0] == pytest.approx(-39.0)
 
 
 def test_noisy_priors_barely_turn_the_state_when_vo_fails_and_a_precise_compass_does():
@@ -213,14 +241,10 @@ def test_a_constant_prior_bias_of_30_to_60_degrees_is_recovered(bias):
     assert np.all(pe[-6:] < 4.0), pe
 
 
-def test_white_30_degree_prior_noise_is_recovered():
+def test_white_30_degree_prior_noise_is_recovered_by_default():
     noise = 30.0 * np.random.default_rng(7).standard_normal(14)
     flight, truth = _turning(14, lambda i, h: (h + noise[i]) % 360.0)
-    steps = list(
-        _nav("gauss+canny+ncc", recover_heading_with_priors=True).run(
-            flight, rng=np.random.default_rng(0)
-        )
-    )
+    steps = list(_nav("gauss+canny+ncc").run(flight, rng=np.random.default_rng(0)))
     he = np.array([abs(wrap180(s.heading_deg - truth[s.frame])) for s in steps])
     pe = np.array([np.linalg.norm(s.estimate - s.truth) for s in steps])
     assert np.all(he[-6:] < 5.0), he
@@ -241,17 +265,13 @@ def street_grid():
 def test_on_the_street_grid_the_start_heading_is_found_with_bad_priors_or_none(street_grid, priors):
     flight = street_grid[priors]
     truth = flight.truth.heading
-    nav = _nav(ROBUST, vo="orb", recover_heading_with_priors=priors == "noisy")
+    nav = _nav(ROBUST, vo="orb")
     steps = list(nav.run(flight, rng=np.random.default_rng(0)))
     assert steps[0].fix.extras["heading_measured"]
     he = np.array([abs(wrap180(s.heading_deg - truth[s.frame])) for s in steps])
     pe = np.array([np.linalg.norm(s.estimate - s.truth) for s in steps])
-    if priors == "none":  # the first fix searches all round, within reach of the start
-        assert np.all(he < 5.0), he
-    else:
-        # The first fix searches +-90 deg the plain way (priors are not yet known for noise)
-        # and takes the street grid turned by 90 deg; once the priors' changes show them to
-        # be noise, their running mean puts that heading in doubt, and the search within
-        # reach of the position finds the true one.
-        assert he[0] > 45.0 and np.all(he[-6:] < 5.0), he
+    # The first fix searches all round (no priors) or +-90 deg (30 deg priors, not yet known
+    # for noise), in either case within reach of the start: turned by 90 deg, the street grid
+    # matches better 44 m away.
+    assert np.all(he < 5.0), he
     assert np.all(pe < 5.0), pe

@@ -275,7 +275,7 @@ def fly(
         None,
         "--nav-param",
         help="Navigator parameter NAME=VALUE (repeatable; NavigatorConfig's fields, "
-        "docs/navigation.md), e.g. recover_heading_with_priors=true.",
+        "docs/navigation.md), e.g. recover_heading_with_priors=false.",
     ),
     gate_chi2: float = typer.Option(
         CHI2_2DOF_999,
@@ -304,7 +304,7 @@ def fly(
         particles=particles,
         seed=seed,
         navigator=navigator_config(
-            parse_params(nav_param, "--nav-param", "recover_heading_with_priors=true"),
+            parse_params(nav_param, "--nav-param", "recover_heading_with_priors=false"),
             window_m=window_m,
             heading_prior_sigma_deg=heading_sigma,
             min_confidence=min_confidence,

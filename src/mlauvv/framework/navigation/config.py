@@ -53,17 +53,18 @@ class NavigatorConfig:
     starts from the first prior with it and takes every later prior as a measurement, with a
     noise adapted to how far the priors turn out to be from the state (at most this sigma).
     Generous by default: priors from a GPS track are off by 11 deg (median) on Seneca."""
-    recover_heading_with_priors: bool = False
+    recover_heading_with_priors: bool = True
     """Recover the heading from the images (``heading.HeadingState.recovering``) also on a
-    flight with heading priors, once their frame-to-frame changes show them to be noise
-    (a flight without priors always does). Off by default: it made the real Seneca flight
-    worse; on synthetic flights with 30 deg white prior noise it is what holds the loop."""
+    flight with heading priors, once their frame-to-frame changes show them to be white noise
+    (median disagreement with VO's turns beyond 20 deg; a flight without priors always
+    does). A GPS track (Seneca: 11 deg) or a compass stays with the plain rules; False: every
+    flight with priors does."""
     vo_heading_sigma_deg: float = 0.2
     """1-sigma error of VO's rotation between two frames (heading state's process noise;
     ORB on the synthetic world measures 0.07 deg)."""
     track_baseline: float = 1.0
     """Least distance between two accepted fixes, in footprints (the smaller side), for the
-    heading the track shows between them (see ``heading.TrackHeading``)."""
+    heading the track shows between them (see ``track.TrackHeading``)."""
     scale_sigma: float = 0.0
     """Relative uncertainty of the altitude prior (0.1 = 10 %): fixes try scales within it
     and the window grows by it."""

@@ -26,7 +26,7 @@ from mlauvv.framework.evaluation.fix_search import (
 )
 from mlauvv.framework.navigation.gating import relative_margin
 from mlauvv.framework.navigation.heading import SEARCH_ABOVE_DEG
-from mlauvv.framework.navigation.windows import footprint_side_m
+from mlauvv.framework.navigation.windows import footprint_m, footprint_side_m
 
 HEADING_STEP_DEG = 10.0
 """Spacing of the coarse headings of :func:`consistent_search`."""
@@ -150,6 +150,12 @@ def consistent_search(
         far = m.valid and float(np.hypot(*(m.position - prior))) > reach + reference.gsd
         return -np.inf if far else _score(m)
 
+    asked = at(heading_deg)
+    if not asked.valid and not _fits(frame, reference, heading_deg):
+        # As locate's own search: the footprint is checked at the state's heading. A reference
+        # that holds the frame only turned far from it leaves no room to find a peak, only to
+        # place the frame (a 60 x 40 m reference, a 43 x 35 m footprint turned by 74 deg).
+        return asked
     scores = [score(h) for h in coarse]
     top = int(np.argmax(scores))
     if not np.isfinite(scores[top]):
@@ -195,6 +201,15 @@ def consistent_search(
     }
     total = float(np.nansum([t.runtime_ms for t in (*tries.values(), whole)]))
     return fix.with_(extras=extras, runtime_ms=total)
+
+
+def _fits(frame: Frame, reference: ReferenceMap, heading_deg: float) -> bool:
+    """Does the frame's footprint turned to ``heading_deg`` fit the reference's extent?"""
+    w, h = footprint_m(frame.camera, frame.altitude)
+    t = math.radians(heading_deg)
+    c, s = abs(math.cos(t)), abs(math.sin(t))
+    e0, n0, e1, n1 = reference.extent()
+    return w * c + h * s <= e1 - e0 and w * s + h * c <= n1 - n0
 
 
 def _local_max(scores: list[float], i: int, ring: bool) -> bool:

@@ -13,7 +13,8 @@ the fix to search all headings, until a fix reports the heading it found.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from collections import deque
+from dataclasses import dataclass, field
 
 SEARCH_ABOVE_DEG = 30.0
 """A fix searches headings when 3 sigma of the heading exceeds this: edge matching tolerates
@@ -23,10 +24,18 @@ frames of seed 0, against 0.6 deg without)."""
 MATCH_TOLERANCE_DEG = 3.0
 """Heading error (1 sigma) a fix is assumed to tolerate without searching: turns that nothing
 measured beyond it make the next fix search (see :attr:`HeadingState.needs_search`)."""
-JITTER_DEG = 10.0
-"""RMS disagreement of the priors' changes with VO's turns beyond which they are noise."""
-JITTER_FRAMES = 5
+RECOVER_SEARCH_SIGMA_DEG = 5.0
+"""While recovering (:attr:`HeadingState.recovering`) a fix searches the heading whenever its
+sigma exceeds this: nothing else measures the heading there (the priors are noise), and a state
+9 deg off with a sigma of 9.3 deg (3 sigma short of :data:`SEARCH_ABOVE_DEG`) flew 200 frames of
+synthetic seed 45 on false fixes 40-110 m off without ever searching."""
+JITTER_DEG = 20.0
+"""Median disagreement (deg, absolute) of the priors' frame-to-frame changes with the turns
+VO measured beyond which the priors are white noise (see :attr:`HeadingState.recovering`)."""
+JITTER_FRAMES = 10
 """Frame pairs before the priors' jitter is judged (see :attr:`HeadingState.recovering`)."""
+JITTER_WINDOW = 100
+"""The latest frame pairs whose median judges it."""
 DOUBT_AFTER_MISSES = 3
 """Fixes refused in a row after which the heading is put in doubt (:meth:`HeadingState.doubt`)."""
 PLAUSIBLE_TURN_DPS = 30.0
@@ -83,12 +92,13 @@ class HeadingState:
     offset_n: int = 0
     doubted: int = 0
     """How often the priors' mean put the state in doubt (see :meth:`_watch_offset`)."""
+    jitter_abs: deque[float] = field(default_factory=lambda: deque(maxlen=JITTER_WINDOW))
+    """|change of the priors - turn VO measured| (deg) of the latest frame pairs."""
     jitter: float = 0.0
-    """Mean square (deg^2) of the priors' frame-to-frame change less the turn VO measured."""
-    jitter_n: int = 0
+    """Their median (deg), once there are :data:`JITTER_FRAMES` of them (see :attr:`recovering`)."""
     has_priors: bool = True
     """False for a flight that started without a heading prior."""
-    recover_with_priors: bool = False
+    recover_with_priors: bool = True
     """Recover the heading from the images also when the flight has priors, once their
     changes show them to be noise (see :attr:`recovering`)."""
     refused: float | None = None
@@ -108,30 +118,42 @@ class HeadingState:
     @property
     def recovering(self) -> bool:
         """Is the heading to be recovered from the images (no priors, or priors that are
-        noise)? Priors whose frame-to-frame changes disagree with the turns VO measured by more
-        than :data:`JITTER_DEG` (RMS, after :data:`JITTER_FRAMES` pairs) are noise (30 deg
-        white noise: 42 deg; a 1 deg compass: 1.4 deg), and with :attr:`recover_with_priors`
-        the recovery of this module then takes over (the position-consistent heading search,
-        the priors' running mean, doubts after refused fixes, the turn model over VO gaps).
-        Off by default: the real Seneca flight's GPS-track priors disagree with VO by 30 deg
-        RMS too, and the recovery made its fused mean worse (200 m against 116 m), while on
-        synthetic seeds with 30 deg white priors it gave 95-100 % within 15 m on four of five
-        seeds (0.7 % on the fifth; see the README). A flight without priors always recovers.
-        Otherwise the plain rules run, bit for bit as before this module's recovery."""
+        white noise)? The evidence is how the priors' frame-to-frame changes disagree with the
+        turns VO measured: their *median* absolute difference over the latest
+        :data:`JITTER_WINDOW` pairs (after :data:`JITTER_FRAMES`) beyond :data:`JITTER_DEG`.
+        Priors with 30 deg of white noise change by 42 deg (1 sigma) of noise a frame: median
+        28 deg on synthetic seed 45. A GPS track is smooth: on the real Seneca flight it
+        disagrees with VO by a median of 11 deg (the airframe yawing +-10 deg from frame to
+        frame, which the track does not follow), though by 31 deg RMS, from the few pairs at
+        strip turns (track lag, VO's false 150-170 deg rotations); an RMS test cannot tell the
+        two apart, the median can. A 3 deg compass: 3 deg. Then the recovery of this module
+        takes over (the position-consistent heading search, the priors' running mean,
+        doubts after refused fixes, the turn model over VO gaps); otherwise the plain rules run,
+        bit for bit as before this module's recovery (with :attr:`recover_with_priors` False:
+        always, for a flight with priors). A flight without priors always recovers."""
         if not self.has_priors:
             return True
-        if not self.recover_with_priors:
+        return self.recover_with_priors and self.jitter > JITTER_DEG
+
+    @property
+    def sensor(self) -> bool:
+        """Are the priors' changes taken as the turns VO did not measure (the plain rule)?
+        Only once their jitter is judged and found low (:attr:`recovering`), or without
+        :attr:`recover_with_priors`: before that, priors are weighed with their configured
+        noise (:meth:`prior_turn`). On synthetic seed 45 VO failed on 7 of the first 12
+        frames (textureless ground) and the plain rule turned the state by 30 deg-noise
+        priors' changes of -39, +26 and +49 deg before the jitter could be judged."""
+        if not self.has_priors or self.recovering:
             return False
-        return self.jitter_n >= JITTER_FRAMES and self.jitter > JITTER_DEG**2
+        return not self.recover_with_priors or len(self.jitter_abs) >= JITTER_FRAMES
 
     def prior_jitter(self, prior_change: float | None, vo_turn: float) -> None:
         """Account one frame pair whose turn VO measured against the priors' change."""
         if prior_change is None or not math.isfinite(prior_change) or not math.isfinite(vo_turn):
             return
-        d2 = wrap180(prior_change - vo_turn) ** 2
-        a = max(PRIOR_MEMORY, 1.0 / (self.jitter_n + 1))
-        self.jitter = (1 - a) * self.jitter + a * d2
-        self.jitter_n += 1
+        self.jitter_abs.append(abs(wrap180(prior_change - vo_turn)))
+        if len(self.jitter_abs) >= JITTER_FRAMES:
+            self.jitter = float(sorted(self.jitter_abs)[len(self.jitter_abs) // 2])
 
     @property
     def search_sigma(self) -> float:
@@ -150,6 +172,7 @@ class HeadingState:
             self.recheck
             or 3.0 * self.sigma > SEARCH_ABOVE_DEG
             or math.sqrt(self.unmeasured_var) > MATCH_TOLERANCE_DEG
+            or (self.recovering and self.sigma > RECOVER_SEARCH_SIGMA_DEG)
         )
 
     @property
@@ -158,7 +181,7 @@ class HeadingState:
 
     @classmethod
     def start(
-        cls, prior_deg: float | None, prior_sigma_deg: float, *, recover_with_priors: bool = False
+        cls, prior_deg: float | None, prior_sigma_deg: float, *, recover_with_priors: bool = True
     ) -> HeadingState:
         """From a heading prior (None or NaN: unknown)."""
         r = min(prior_sigma_deg, UNKNOWN_SIGMA_DEG) ** 2
@@ -266,7 +289,7 @@ class HeadingState:
         by tens of degrees at every frame VO lost, seen on synthetic seed 43), and the
         model's variance counts as ``unmeasured`` (see :attr:`needs_search`)."""
         has_turn = turn_deg is not None and math.isfinite(turn_deg)
-        if not self.recovering:  # a heading sensor: its change is the turn, as it always was
+        if self.sensor:  # a heading sensor: its change is the turn, as it always was
             return (wrap180(turn_deg) if has_turn else 0.0), max(floor_var, 0.0), 0.0  # type: ignore[arg-type]
         gain = 0.0
         if turn_deg is not None and math.isfinite(turn_deg):
@@ -337,64 +360,3 @@ class HeadingState:
         """Re-seed from a relocalisation fix (the old belief is worth nothing)."""
         self.mean, self.var = float(measured_deg) % 360.0, float(sigma_deg) ** 2
         self._restart_offset()
-
-
-LENGTH_TOLERANCE = 0.1
-"""Largest relative difference between the distance VO flew and the one the fixes show."""
-TRACK_FLOOR_DEG = 2.0
-"""A track heading is never taken as better than this (fix covariances are optimistic)."""
-
-
-@dataclass
-class TrackHeading:
-    """The heading seen from the track: accepted fixes against VO integrated between them.
-
-    VO's displacements are turned into map axes with the state's heading; if that heading is
-    off by ``delta``, their sum between two accepted fixes points ``delta`` away from the line
-    between the fixes. Over a baseline of ``min_baseline_m`` or more this measures the heading
-    without any rotation search in the fix (a fix 1 m off over a 30 m baseline: 2 deg). A frame
-    that VO could not measure breaks the chain; a relocalisation restarts it.
-    """
-
-    min_baseline_m: float
-    anchor: tuple[float, float] | None = None
-    anchor_var: float = 0.0
-    moved: tuple[float, float] = (0.0, 0.0)
-    moved_var: float = 0.0
-    pending: float | None = None
-    """A track heading the state refused as too far off, waiting for the next to agree."""
-
-    def restart(self, position=None, var: float = 0.0) -> None:
-        self.anchor = None if position is None else (float(position[0]), float(position[1]))
-        self.anchor_var, self.moved, self.moved_var = float(var), (0.0, 0.0), 0.0
-
-    def add_vo(self, displacement, var: float) -> None:
-        """A valid VO displacement (map metres, turned with the state's heading)."""
-        self.moved = (
-            self.moved[0] + float(displacement[0]),
-            self.moved[1] + float(displacement[1]),
-        )
-        self.moved_var += max(float(var), 0.0)
-
-    def add_fix(self, position, var: float) -> tuple[float, float] | None:
-        """An accepted fix: ``(delta_deg, sigma_deg)`` of the heading error when the baseline
-        since the anchor is long enough (the fix then becomes the anchor), else None."""
-        if self.anchor is None:
-            self.restart(position, var)
-            return None
-        fe, fn = float(position[0]) - self.anchor[0], float(position[1]) - self.anchor[1]
-        base = math.hypot(fe, fn)
-        spread = math.sqrt(self.anchor_var + max(float(var), 0.0) + self.moved_var)
-        vo_len = math.hypot(*self.moved)
-        if base < max(self.min_baseline_m, 8.0 * spread):
-            return None
-        if abs(vo_len / base - 1.0) > LENGTH_TOLERANCE:
-            # VO and the fixes disagree on the distance flown: one of the fixes is a false
-            # match that passed the gate (seen on the synthetic world: 20-30 m off). Skip.
-            self.restart(position, var)
-            return None
-        # Bearings clockwise from north: atan2(east, north).
-        delta = wrap180(math.degrees(math.atan2(fe, fn) - math.atan2(*self.moved)))
-        sigma = max(math.degrees(spread / base), TRACK_FLOOR_DEG)
-        self.restart(position, var)
-        return delta, sigma

@@ -8,7 +8,8 @@ import numpy as np
 
 from mlauvv.errors import DataError
 from mlauvv.framework.core.types import Frame, Measurement, ReferenceMap
-from mlauvv.framework.navigation.heading import HeadingState, TrackHeading, wrap180
+from mlauvv.framework.navigation.heading import HeadingState, wrap180
+from mlauvv.framework.navigation.track import TrackHeading
 from mlauvv.framework.navigation.windows import footprint_m
 
 
@@ -53,9 +54,12 @@ def variance(m: Measurement) -> float:
     return 0.0 if m.covariance is None else float(np.trace(m.covariance)) / 2
 
 
-def correct_heading(heading: HeadingState, track: TrackHeading, fix: Measurement) -> None:
+def correct_heading(
+    heading: HeadingState, track: TrackHeading, fix: Measurement, vo_measured: bool = True
+) -> None:
     """Take the heading a fix found (contract: ``extras["heading_deg"]``/``["heading_sigma_deg"]``)
-    and the one the track between accepted fixes shows."""
+    and the one the track between accepted fixes shows; ``vo_measured``: VO measured this
+    frame's displacement (see :func:`_refused_search`)."""
     if not fix.valid:
         return
     h = fix.extras.get("heading_deg")
@@ -74,7 +78,7 @@ def correct_heading(heading: HeadingState, track: TrackHeading, fix: Measurement
             heading.measured()
             heading.refused = None
         elif heading.recovering:
-            _refused_search(heading, *found)
+            _refused_search(heading, *found, vo_measured)
     seen = track.add_fix(fix.position, variance(fix))
     if seen is None:
         return
@@ -91,12 +95,20 @@ def correct_heading(heading: HeadingState, track: TrackHeading, fix: Measurement
         track.pending = delta
 
 
-def _refused_search(heading: HeadingState, found_deg: float, sigma_deg: float) -> None:
+def _refused_search(
+    heading: HeadingState, found_deg: float, sigma_deg: float, vo_measured: bool = True
+) -> None:
     """A heading search the state's gate refused: two in a row that agree (relative to the
     state, which VO turns between them) say the state is what is wrong. Seen on synthetic
     seed 42: after a 20 deg turn VO did not see, the searches of the doubt found the true
     heading twice (27 deg off the state, 4.9 and 2.4 deg sigma) and the gate refused both by
-    less than a degree."""
+    less than a degree. Only where VO measured the frame: ground too bare for VO is too bare
+    for a heading search to overrule the state (synthetic seed 43: 80 frames without VO, two
+    searches 35 and 43 deg off, scoring half what the true heading scores on textured
+    ground, turned a state right to 2 deg by 43 deg)."""
+    if not vo_measured:
+        heading.refused = None
+        return
     delta = wrap180(found_deg - heading.mean)
     agree = heading.refused is not None and abs(wrap180(delta - heading.refused)) < max(
         3.0 * sigma_deg, 5.0

@@ -36,7 +36,6 @@ from mlauvv.framework.navigation.gating import (
 from mlauvv.framework.navigation.heading import (
     DOUBT_AFTER_MISSES,
     HeadingState,
-    TrackHeading,
     wrap180,
 )
 from mlauvv.framework.navigation.loop_helpers import (
@@ -48,6 +47,7 @@ from mlauvv.framework.navigation.loop_helpers import (
     variance,
     widen_by_heading,
 )
+from mlauvv.framework.navigation.track import TrackHeading
 from mlauvv.framework.navigation.windows import (
     footprint_m,
     footprint_side_m,
@@ -241,7 +241,8 @@ class Navigator:
             if misses == DOUBT_AFTER_MISSES and lost is None and heading.recovering:
                 heading.doubt()  # a wrong heading makes every fix miss: the next one searches
             status = self._timed(stage, "update", fuse_fix, self.fuser, fix, rng, cfg.init_sigma_m)
-            correct_heading(heading, track, fix)
+            measured = vo_raw is None and vo_meas is not None and vo_meas.valid
+            correct_heading(heading, track, fix, measured)
             est = self.fuser.estimate()
             step = Step(
                 frame=frame.index,
@@ -400,7 +401,7 @@ class Navigator:
                 heading_deg=heading.mean,
                 heading_sigma_deg=heading.search_sigma,
                 scale_sigma=cfg.scale_sigma,
-                reach_m=reach if heading.recovering else None,
+                reach_m=reach,
                 search=heading.needs_search,
             )
 
