@@ -1,14 +1,14 @@
 """Heading recovery on synthetic flights: heading priors off by 30 deg (std), or none at all.
 
-    python bench/bench_heading.py --seeds 42,43          # the dev seeds, 600 frames each
-    python bench/bench_heading.py --seeds 44,45,46,47    # the held-out seeds
+    python bench/bench_heading.py --seeds 42,43,44,45,46,47,48,49   # the dev seeds, 600 frames
+    python bench/bench_heading.py --seeds 60,61,62,63,64,65         # the held-out seeds
 
 Each seed is rendered twice into a temporary folder by ``mlauvv flight render --seed S -n N
 --heading-error-deg 30`` and by ``... --no-heading`` (the synthetic world's default preset: a
 street grid where a frame turned by 90 or 180 deg often matches elsewhere about as well), and the
-folder flown with ``mlauvv fly``'s defaults (``--recover-with-priors``: with
-``NavigatorConfig(recover_heading_with_priors=True)``): the same flights and estimates as those
-commands.
+folder flown with ``mlauvv fly``'s defaults (``--plain-with-priors``: with
+``NavigatorConfig(recover_heading_with_priors=False)``: a flight with priors never enters the
+recovery, whatever its priors): the same flights and estimates as those commands.
 Printed per flight: the share of frames whose fused estimate lies within 15 m of the truth (the
 #11 target: >= 90 %), the fused mean and max error, the mean and 95th percentile of the heading
 state's error against ``truth.csv``, and how many fixes searched the heading. Nothing is timed.
@@ -34,7 +34,7 @@ WITHIN_M = 15.0
 VARIANTS = {"30 deg priors": ["--heading-error-deg", "30"], "no heading": ["--no-heading"]}
 
 
-def fly(folder: Path, recover_with_priors: bool = False) -> dict[str, float]:
+def fly(folder: Path, recover_with_priors: bool = True) -> dict[str, float]:
     flight = parse_flight_source(str(folder / "flight.toml")).open()
     with open(folder / "truth.csv", newline="") as f:
         truth = {int(r["index"]): float(r["heading"]) for r in csv.DictReader(f)}
@@ -62,10 +62,10 @@ def main() -> None:
     ap.add_argument("-n", "--frames", type=int, default=600)
     ap.add_argument("--variant", choices=sorted(VARIANTS), help="only this variant")
     ap.add_argument(
-        "--recover-with-priors",
+        "--plain-with-priors",
         action="store_true",
-        help="NavigatorConfig(recover_heading_with_priors=True): recover the heading from the "
-        "images also when the (noisy) priors are there; off: mlauvv fly's defaults",
+        help="NavigatorConfig(recover_heading_with_priors=False): a flight with priors keeps "
+        "the plain rules even when its priors are noise (default: mlauvv fly's defaults)",
     )
     args = ap.parse_args()
     seeds = [int(s) for s in args.seeds.split(",") if s.strip()]
@@ -81,7 +81,7 @@ def main() -> None:
                 argv = ["flight", "render", "--out", str(folder), "--seed", str(seed)]
                 if cli([*argv, "-n", str(args.frames), *options]) != 0:
                     raise SystemExit(f"mlauvv flight render failed for seed {seed}")
-                r = fly(folder, args.recover_with_priors)
+                r = fly(folder, not args.plain_with_priors)
             rows.append((name, r))
             print(
                 f"{seed:>4}  {name:<14} {r['within']:>10.1f}% {r['mean']:>7.2f} {r['max']:>7.1f} "

@@ -123,10 +123,11 @@ class HeadingState:
         :data:`JITTER_WINDOW` pairs (after :data:`JITTER_FRAMES`) beyond :data:`JITTER_DEG`.
         Priors with 30 deg of white noise change by 42 deg (1 sigma) of noise a frame: median
         28 deg on synthetic seed 45. A GPS track is smooth: on the real Seneca flight it
-        disagrees with VO by a median of 11 deg (the airframe yawing +-10 deg from frame to
-        frame, which the track does not follow), though by 31 deg RMS, from the few pairs at
-        strip turns (track lag, VO's false 150-170 deg rotations); an RMS test cannot tell the
-        two apart, the median can. A 3 deg compass: 3 deg. Then the recovery of this module
+        disagrees with VO by a median of 11 deg (VO sees the camera turn by +-10-15 deg,
+        alternating from frame to frame, which the track does not follow; at most 13 deg over
+        any 100 pairs there), though by 31 deg RMS, from the few pairs at strip turns (track
+        lag, VO's false 150-170 deg rotations); an RMS test cannot tell the two apart, the
+        median can. A 3 deg compass: 3 deg. Then the recovery of this module
         takes over (the position-consistent heading search, the priors' running mean,
         doubts after refused fixes, the turn model over VO gaps); otherwise the plain rules run,
         bit for bit as before this module's recovery (with :attr:`recover_with_priors` False:
