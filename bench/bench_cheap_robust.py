@@ -50,7 +50,8 @@ GRIDS = {
 }
 SETS = {
     "dev": ([1, 2, 3, 4, 5, 6], [3, 4]),
-    "held": ([30, 31, 32, 33, 34, 35], [30, 31, 32, 33]),
+    "held": ([30, 31, 32, 33, 34, 35], [30, 31, 32, 33]),  # seen: no longer held out
+    "held2": ([70, 71, 72, 73, 74, 75], [70, 71, 72, 73]),
 }
 
 
@@ -93,6 +94,9 @@ def tables(
     (context columns in ``drop`` are not needed, so their absence does not make it stale)."""
     tp, fp = out / f"{name}.csv", out / f"{name}.ctx.features.csv"
     have = _frame(PerformanceTable.load_csv(tp)) if tp.is_file() else None
+    if have is not None:  # rows from before CPU time was recorded are evaluated again
+        timed = have.groupby("pipeline")["cpu_ms"].apply(lambda v: bool(v.notna().all()))
+        have = have[have["pipeline"].map(timed)]
     missing = [c for c in cands if have is None or c not in set(have["pipeline"])]
     ctx = PrematchFeatures()
     need = set(ctx.feature_names) - drop
@@ -100,13 +104,13 @@ def tables(
     if not missing and fp.is_file() and not stale:
         return tp, fp
     fl, wanted, window = make()
-    if have is not None:
+    if have is not None and not have.empty:
         wanted = sorted({int(f) for f in have["frame"]})
     pos = {int(r.index): i for i, r in enumerate(fl.records)}
     if missing:
         new = evaluate_flight(fl, missing, frames=[pos[f] for f in wanted], n_workers=1,
                               seed=seed, window_m=window)  # fmt: skip
-        df = _frame(new) if have is None else pd.concat([have, _frame(new)], ignore_index=True)
+        df = _frame(new) if have is None or have.empty else pd.concat([have, _frame(new)])
         PerformanceTable.from_rows(df.to_dict("records")).sorted().save_csv(tp)
         print(f"{name}: evaluated {missing} on {len(wanted)} frames, window {window:.0f} m")
     if not fp.is_file() or stale:
@@ -124,7 +128,7 @@ def tables(
 
 def load(
     tp: Path, fp: Path, crit: str, cands: list[str], context: bool,
-    drop: frozenset[str] = frozenset(),
+    drop: frozenset[str] = frozenset(), time_column: str = "runtime_ms",
 ) -> SelectionData:  # fmt: skip
     perf = _frame(PerformanceTable.load_csv(tp))
     perf = perf[perf["pipeline"].isin(cands)]
@@ -132,14 +136,17 @@ def load(
     if not context:
         feats = feats[[c for c in feats.columns if not c.startswith("ctx_")]]
     feats = feats[[c for c in feats.columns if c not in drop]]
-    return SelectionData.from_table(perf, Criteria.parse(crit)).with_features(feats)
+    data = SelectionData.from_table(perf, Criteria.parse(crit), time_column=time_column)
+    return data.with_features(feats)
 
 
-def lofo(paths, names, crit, cands, context, selectors, drop=frozenset(), inner=3) -> None:
+def lofo(paths, names, crit, cands, context, selectors, drop=frozenset(), inner=3,
+         time_column="runtime_ms") -> None:  # fmt: skip
     from mlauvv.selectors.multiflight import choices_by_flight
     from mlauvv.selectors.scenario import flights_scenario
 
-    scen = flights_scenario([load(tp, fp, crit, cands, context, drop) for tp, fp in paths], names)
+    datas = [load(tp, fp, crit, cands, context, drop, time_column) for tp, fp in paths]
+    scen = flights_scenario(datas, names)
     err, cost, rows = scen.extras["error_m"], scen.cost, np.arange(len(scen))
     fixed_err, fixed_cost = err.sum(axis=0), cost.mean(axis=0)
     best_fixed_err, best_fixed_cost = float(fixed_err.min()), float(fixed_cost.min())
@@ -162,6 +169,60 @@ def lofo(paths, names, crit, cands, context, selectors, drop=frozenset(), inner=
               f" {'<' if c < best_fixed_cost else '>='} all fixed)  choices {n.tolist()}{tuned}")  # fmt: skip
 
 
+def outcomes(tp: Path, data: SelectionData) -> tuple[np.ndarray, np.ndarray]:
+    """``(confidence, innovation)`` ``(n, k)`` of ``data``'s frames and pipelines."""
+    perf = _frame(PerformanceTable.load_csv(tp))
+    conf, inn = (
+        perf.pivot(index="frame", columns="pipeline", values=c)
+        .loc[data.frames, list(data.pipelines)]
+        .to_numpy(np.float64)
+        for c in ("confidence", "innovation_m")
+    )
+    return conf, inn
+
+
+def sequential(paths, names, crit, cands, context, kinds, drop=frozenset(), time_column="cpu_ms",
+               inner=3) -> None:  # fmt: skip
+    """Leave one flight out in flight order (:mod:`mlauvv.selectors.sequential_eval`)."""
+    from mlauvv.selectors.scenario import flights_scenario
+    from mlauvv.selectors.sequential import Outcomes
+    from mlauvv.selectors.sequential_eval import FALLBACKS, PLAIN, lofo_sequential
+
+    datas = [load(tp, fp, crit, cands, context, drop, time_column) for tp, fp in paths]
+    scen = flights_scenario(datas, names)
+    oc = [outcomes(tp, d) for (tp, _), d in zip(paths, datas, strict=True)]
+    out = Outcomes(
+        np.vstack([d.valid for d in datas]), np.vstack([c for c, _ in oc]),
+        np.vstack([i for _, i in oc]), scen.extras["runtime_ms"],
+    )  # fmt: skip
+    groups = np.concatenate(
+        [np.full(len(d), nm, dtype=object) for d, nm in zip(datas, names, strict=True)]
+    )
+    c = Criteria.parse(crit)
+    err, cost = scen.extras["error_m"], scen.cost
+    fixed_err, fixed_cost = err.sum(axis=0), cost.mean(axis=0)
+    print(f"\n== sequential LOFO {len(names)} flights, {len(scen)} frames, criteria {crit},"
+          f" time column {time_column}, context {'on' if context else 'off'}")  # fmt: skip
+    print("  fixed: " + "  ".join(f"{p} err {e:.0f} m cost {v:.2f}" for p, e, v in
+                                  zip(scen.algorithms, fixed_err, fixed_cost, strict=True)))  # fmt: skip
+    sbs = None
+    for kind in kinds:
+        grid = [{"lock_cost": lc} for lc in (None, 15.0)] if kind != "single-best" else [{}]
+        got = lofo_sequential(kind, scen.X, cost, err, out, groups, weights=(c.error, c.time_ms),
+                              schedules={"select": PLAIN, "fallback": FALLBACKS}, grid=grid,
+                              n_inner=inner)  # fmt: skip
+        for tag, (res, picks) in got.items():
+            e, v = float(res.error.sum()), float(res.cost(c.error, c.time_ms).mean())
+            if kind == "single-best" and tag == "select":
+                sbs = e
+            n = np.bincount(res.used, minlength=len(scen.algorithms)).tolist()
+            ps = sorted({f"{g.get('lock_cost')}/{s.tries}/{s.gate_m:g}" for g, s in picks})
+            print(f"  {kind + ' ' + tag:<22} err {e:8.0f} m ({e / (sbs or e):.3f} x SBS,"
+                  f" {e / fixed_err.min():.3f} x best fixed)  cost {v:8.3f}"
+                  f" ({v / fixed_cost.min():.3f} x best fixed)  used {n}"
+                  f" runs/frame {res.runs.mean():.2f}  picks {ps}")  # fmt: skip
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--set", choices=sorted(SETS), default="dev")
@@ -175,7 +236,15 @@ def main() -> None:
     ap.add_argument("--context", choices=["both", "on", "off"], default="both")
     ap.add_argument("--drop-features", nargs="*", default=[], help="feature columns left out")
     ap.add_argument("--inner-folds", type=int, default=3, help="inner CV folds (by flight)")
+    ap.add_argument("--sequential", nargs="*", default=None,
+                    help="also judge these sequential choosers in flight order"
+                         " (single-best lock-rf lock-rf+prev)")  # fmt: skip
+    ap.add_argument("--time", choices=["cpu", "wall"], default="cpu",
+                    help="the time column that time weights charge (cpu_ms or runtime_ms)")  # fmt: skip
     args = ap.parse_args()
+    import cv2
+
+    cv2.setNumThreads(1)  # one core per pipeline call: CPU and wall time of the same work
     args.out.mkdir(parents=True, exist_ok=True)
     names = flight_names(args.set)
     drop = frozenset(args.drop_features)
@@ -187,10 +256,15 @@ def main() -> None:
             seed, make = int(nm.rsplit("-s", 1)[1]), partial(naip, nm, args.naip_frames)
         paths.append(tables(nm, make, seed, args.out, args.candidates, drop))
     ctx = {"both": (False, True), "on": (True,), "off": (False,)}[args.context]
+    time_column = {"cpu": "cpu_ms", "wall": "runtime_ms"}[args.time]
     for crit in args.criteria:
         for context in ctx:
-            lofo(paths, names, crit, sorted(args.candidates), context, args.selectors, drop,
-                 args.inner_folds)  # fmt: skip
+            if args.selectors:
+                lofo(paths, names, crit, sorted(args.candidates), context, args.selectors, drop,
+                     args.inner_folds, time_column)  # fmt: skip
+            if args.sequential:
+                sequential(paths, names, crit, sorted(args.candidates), context, args.sequential,
+                           drop, time_column, args.inner_folds)  # fmt: skip
 
 
 if __name__ == "__main__":

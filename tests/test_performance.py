@@ -19,7 +19,12 @@ from mlauvv.datasets.flightsource import (
 )
 from mlauvv.errors import ConfigError, DataError, InputError, UnknownPluginError
 from mlauvv.framework.evaluation.evaluate import evaluate_flight, prior_for
-from mlauvv.framework.evaluation.performance import COLUMNS, PerformanceTable, class_summary
+from mlauvv.framework.evaluation.performance import (
+    COLUMNS,
+    REQUIRED_COLUMNS,
+    PerformanceTable,
+    class_summary,
+)
 
 PIPES = ["none+canny+ncc", "average+sobel+ncc"]
 
@@ -64,6 +69,17 @@ def test_errors_are_small_on_a_textured_flight_and_valid(serial):
     assert serial["valid"].all()
     assert np.nanmax(serial["error_m"]) < 0.5  # one reference pixel
     assert (serial["runtime_ms"] > 0).all() and (serial["confidence"] > 0).all()
+
+
+def test_cpu_time_and_innovation_are_recorded(serial, source):
+    flight = source.open()
+    assert (serial["cpu_ms"] > 0).all()
+    # The innovation is the fix's distance from the prior it searched around: with errors
+    # under a pixel it is the prior's own offset from the truth, up to that error.
+    for i in range(len(serial)):
+        rec = flight.records[int(serial["frame"][i])]
+        off = np.hypot(*(prior_for(rec, 3, 20.0) - np.asarray(rec.position)))
+        assert abs(serial["innovation_m"][i] - off) <= serial["error_m"][i] + 1e-9
 
 
 def test_prior_is_ground_truth_plus_a_seeded_offset_shared_by_the_pipelines_of_a_frame():
@@ -191,10 +207,22 @@ def test_csv_round_trip_is_exact(tmp_path, serial):
 
 def test_csv_columns_may_come_in_any_order(tmp_path):
     path = tmp_path / "t.csv"
+    r = row(cpu_ms=1.25, innovation_m=7.0)
     cols = list(reversed(COLUMNS))
-    r = row()
     path.write_text(",".join(cols) + "\n" + ",".join(str(r[c]).lower() for c in cols) + "\n")
     assert PerformanceTable.load_csv(path).equals(PerformanceTable.from_rows([r]), ignore=())
+
+
+def test_a_table_from_before_the_optional_columns_reads_them_as_nan(tmp_path):
+    path = tmp_path / "old.csv"
+    r = row()
+    cols = list(REQUIRED_COLUMNS)
+    path.write_text(",".join(cols) + "\n" + ",".join(str(r[c]).lower() for c in cols) + "\n")
+    t = PerformanceTable.load_csv(path)
+    assert np.isnan(t["cpu_ms"]).all() and np.isnan(t["innovation_m"]).all()
+    assert t.equals(PerformanceTable.from_rows([r]), ignore=())
+    with pytest.raises(DataError, match="cpu_ms must be >= 0"):
+        PerformanceTable.from_rows([row(cpu_ms=-1.0)])
 
 
 @pytest.mark.parametrize(
@@ -213,7 +241,8 @@ def test_csv_columns_may_come_in_any_order(tmp_path):
 def test_csv_validation_names_file_line_and_column(tmp_path, edit, message):
     r = row()
     header, fields = edit(
-        list(COLUMNS), [str(r[c]).lower() if c == "valid" else str(r[c]) for c in COLUMNS]
+        list(REQUIRED_COLUMNS),
+        [str(r[c]).lower() if c == "valid" else str(r[c]) for c in REQUIRED_COLUMNS],
     )
     path = tmp_path / "bad.csv"
     path.write_text(",".join(header) + "\n" + ",".join(fields) + "\n")

@@ -26,10 +26,10 @@ import numpy as np
 import pandas as pd
 
 from mlauvv.errors import ConfigError, DataError, InputError
-from mlauvv.framework.evaluation.performance import COLUMNS
+from mlauvv.framework.evaluation.performance import REQUIRED_COLUMNS
 
 # The PerformanceTable column contract (one row per frame x pipeline), defined once.
-TABLE_COLUMNS = COLUMNS
+TABLE_COLUMNS = REQUIRED_COLUMNS
 
 # criteria name -> table column; aliases accepted so that column names work too.
 CRITERIA_COLUMNS: dict[str, str] = {
@@ -243,16 +243,30 @@ class SelectionData:
 
     @classmethod
     def from_table(
-        cls, table: object, criteria: Criteria | None = None, *, drop_incomplete: bool = False
+        cls,
+        table: object,
+        criteria: Criteria | None = None,
+        *,
+        drop_incomplete: bool = False,
+        time_column: str = "runtime_ms",
     ) -> SelectionData:
         """Build from a performance table (see :func:`table_frame`).
 
         A frame that lacks a row for some pipeline is an error naming the frame and pipeline,
         unless ``drop_incomplete`` drops such frames (at least one complete frame must remain).
+        ``time_column`` is the column that the criteria's time weight charges: ``runtime_ms``
+        (wall clock) or ``cpu_ms`` (CPU time, steadier under machine load).
         """
         criteria = criteria or Criteria()
         criteria.check()
+        if time_column not in ("runtime_ms", "cpu_ms"):
+            raise ConfigError(f"time column must be 'runtime_ms' or 'cpu_ms', got {time_column!r}")
         df = table_frame(table)
+        if time_column not in df.columns:
+            raise DataError(
+                f"performance table: no column {time_column!r} (made before it was recorded? "
+                "evaluate the flight again)"
+            )
         pipelines = tuple(sorted(df["pipeline"].unique()))
         frames = np.array(sorted(df["frame"].unique()), dtype=np.int64)
         counts = df.groupby("frame")["pipeline"].nunique()
@@ -278,7 +292,7 @@ class SelectionData:
 
         error = grid("error_m").astype(np.float64)
         valid = grid("valid").astype(bool) & np.isfinite(error)
-        runtime = grid("runtime_ms").astype(np.float64)
+        runtime = pd.to_numeric(df[time_column]).to_numpy(np.float64).reshape(n, k)
         first = df.groupby("frame", sort=True).first()
         blank = np.zeros((n, k))
         return cls(

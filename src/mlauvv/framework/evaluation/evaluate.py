@@ -5,7 +5,7 @@ radius ``prior_offset_m``, from ``numpy.random.default_rng([seed, frame.index])`
 offset for every pipeline of that frame, and independent of how frames are batched. Work is
 split into batches of frames that run serially, on a local ``ProcessPoolExecutor`` or on a Dask
 cluster; rows are put back in (frame, pipeline) order, so the table is identical whatever the
-parallelism (except ``runtime_ms``, a wall-clock measurement).
+parallelism (except ``runtime_ms`` and ``cpu_ms``, measured times).
 
 Workers re-open the flight from a picklable :mod:`~mlauvv.datasets.flightsource` and keep it,
 with the resolved pipelines and their cached reference edges, for all their batches.
@@ -91,6 +91,7 @@ def _rows(job: EvalJob, frames: Flight, pipes: Sequence[Pipeline]) -> list[dict[
                 heading_sigma_deg=job.heading_sigma_deg,
             )
             err = float(np.hypot(*(m.position - truth))) if m.valid else math.nan
+            innov = float(np.hypot(*(m.position - prior))) if m.valid else math.nan
             rows.append(
                 {
                     "frame": frame.index,
@@ -102,6 +103,8 @@ def _rows(job: EvalJob, frames: Flight, pipes: Sequence[Pipeline]) -> list[dict[
                     "confidence": float(m.confidence),
                     "valid": bool(m.valid),
                     "reason": m.reason,
+                    "cpu_ms": float(m.extras.get("cpu_ms", math.nan)),
+                    "innovation_m": innov,
                 }
             )
         if interrupt_signal() is not None:

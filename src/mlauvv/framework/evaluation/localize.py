@@ -210,12 +210,13 @@ def locate(
     if not cached:
         extras["reference_edges_ms"] = (time.perf_counter() - t_ref) * 1e3
 
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     box = search_window(reference, prior, window_m)
     x0, y0, x1, y1, side = box
     extras["window"] = (x0, y0, x1, y1)
 
     def invalid(reason: str, **kw: Any) -> Measurement:
+        extras["cpu_ms"] = (time.process_time() - c0) * 1e3
         return Measurement.invalid(
             reason, source=source, runtime_ms=(time.perf_counter() - t0) * 1e3, extras=extras,
             **kw,
@@ -274,6 +275,10 @@ def locate(
     else:
         cap = max(p.sigma_min_px, side / math.sqrt(2.0)) ** 2
         cov = np.minimum(cand.cov_px, cap) * reference.gsd**2
+    # CPU time of the process over the same span as runtime_ms (OpenCV's threads included):
+    # it moves far less than wall time with the machine's load, so time-weighted choices made
+    # on one machine's tables hold on another's.
+    extras["cpu_ms"] = (time.process_time() - c0) * 1e3
     return Measurement(
         position=np.array([float(east), float(north)]),
         covariance=cov,

@@ -10,11 +10,19 @@ frame_name str     the frame's name (file stem)
 pipeline   str     the pipeline spec, e.g. ``average+mlp+ncc``
 label      str     the frame's land-cover label, ``""`` if none
 error_m    float   distance of the fix from ground truth (m); NaN if invalid
-runtime_ms float   per-frame cost of the pipeline (ms)
+runtime_ms float   per-frame cost of the pipeline (ms, wall clock)
 confidence float   the matcher's confidence (peak-to-sidelobe ratio); NaN if none
 valid      bool    whether the pipeline produced a fix
 reason     str     why not, when invalid
+cpu_ms     float   the same span's CPU time of the process (ms); NaN if not measured
+innovation float   distance of the fix from the prior it searched around (m), what a
+                   navigator's gate sees; NaN if invalid, without a prior, or not measured
 ========== ======= ===========================================================
+
+The last two columns (:data:`OPTIONAL_COLUMNS`) came later: a file or rows without them read
+as NaN. Wall time moves with the machine's load (other processes on the cores), CPU time much
+less, so time-weighted criteria can be made reproducible by weighting ``cpu_ms``
+(:meth:`mlauvv.selectors.targets.SelectionData.from_table`, ``time_column``).
 
 Saved as CSV (UTF-8, header row with these names, any column order on read; NaN written as
 ``nan``; bools as ``true``/``false``; floats with enough digits to round-trip exactly).
@@ -35,7 +43,7 @@ import numpy as np
 from mlauvv.errors import DataError
 from mlauvv.framework.core.validate import check_file_size
 
-COLUMNS: tuple[str, ...] = (
+REQUIRED_COLUMNS: tuple[str, ...] = (
     "frame",
     "frame_name",
     "pipeline",
@@ -46,6 +54,9 @@ COLUMNS: tuple[str, ...] = (
     "valid",
     "reason",
 )
+OPTIONAL_COLUMNS: tuple[str, ...] = ("cpu_ms", "innovation_m")
+"""Columns a table may lack (older files): read as NaN."""
+COLUMNS: tuple[str, ...] = REQUIRED_COLUMNS + OPTIONAL_COLUMNS
 _INT, _STR, _FLOAT, _BOOL = "int", "str", "float", "bool"
 _KINDS = {
     "frame": _INT,
@@ -57,6 +68,8 @@ _KINDS = {
     "confidence": _FLOAT,
     "valid": _BOOL,
     "reason": _STR,
+    "cpu_ms": _FLOAT,
+    "innovation_m": _FLOAT,
 }
 _TRUE, _FALSE = {"true", "1", "yes"}, {"false", "0", "no"}
 
@@ -108,6 +121,9 @@ class PerformanceTable:
 
     def __post_init__(self) -> None:
         cols = dict(self.columns)
+        n_rows = len(next(iter(cols.values()))) if cols else 0
+        for c in OPTIONAL_COLUMNS:
+            cols.setdefault(c, np.full(n_rows, np.nan))
         if set(cols) != set(COLUMNS):
             raise DataError(
                 f"performance table: columns must be {list(COLUMNS)}, got {sorted(cols)}"
@@ -137,20 +153,22 @@ class PerformanceTable:
                     raise DataError(f"{row}: a valid row needs a finite error_m >= 0, got {err}")
             elif not str(c["reason"][i]).strip():
                 raise DataError(f"{row}: an invalid row needs a reason")
-            rt = c["runtime_ms"][i]
-            if not math.isnan(rt) and rt < 0:
-                raise DataError(f"{row}: runtime_ms must be >= 0, got {rt}")
+            for col in ("runtime_ms", "cpu_ms", "innovation_m"):
+                v = c[col][i]
+                if not math.isnan(v) and v < 0:
+                    raise DataError(f"{row}: {col} must be >= 0, got {v}")
 
     # -- construction -------------------------------------------------------------------------
     @classmethod
     def from_rows(cls, rows: Iterable[Mapping[str, Any]]) -> PerformanceTable:
-        """A table from dict rows holding every column of :data:`COLUMNS`."""
+        """A table from dict rows holding every column of :data:`REQUIRED_COLUMNS` (an absent
+        optional column is NaN)."""
         rows = list(rows)
         for i, r in enumerate(rows):
-            missing = [k for k in COLUMNS if k not in r]
+            missing = [k for k in REQUIRED_COLUMNS if k not in r]
             if missing:
                 raise DataError(f"performance table, row {i + 1}: missing columns {missing}")
-        return cls({c: [r[c] for r in rows] for c in COLUMNS})
+        return cls({c: [r.get(c, math.nan) for r in rows] for c in COLUMNS})
 
     @classmethod
     def empty(cls) -> PerformanceTable:
@@ -201,7 +219,9 @@ class PerformanceTable:
             out[fi[int(f)], pi[p]] = v
         return frames, pipes, out
 
-    def equals(self, other: PerformanceTable, *, ignore: Iterable[str] = ("runtime_ms",)) -> bool:
+    def equals(
+        self, other: PerformanceTable, *, ignore: Iterable[str] = ("runtime_ms", "cpu_ms")
+    ) -> bool:
         """Same rows in the same order, NaN equal to NaN, ignoring the ``ignore`` columns."""
         if len(self) != len(other):
             return False
@@ -245,15 +265,16 @@ class PerformanceTable:
                 if header is None:
                     raise DataError(f"performance table {path}: empty file", path=path)
                 header = [h.strip() for h in header]
-                missing = [c for c in COLUMNS if c not in header]
+                missing = [c for c in REQUIRED_COLUMNS if c not in header]
                 extra = [h for h in header if h not in COLUMNS]
                 if missing or extra or len(set(header)) != len(header):
                     raise DataError(
                         f"performance table {path}: header must name the columns "
-                        f"{list(COLUMNS)} once each; missing {missing}, unknown {extra}",
+                        f"{list(REQUIRED_COLUMNS)} (and optionally {list(OPTIONAL_COLUMNS)}) "
+                        f"once each; missing {missing}, unknown {extra}",
                         path=path,
                     )
-                cols: dict[str, list[Any]] = {c: [] for c in COLUMNS}
+                cols: dict[str, list[Any]] = {c: [] for c in header}
                 for line_no, row in enumerate(reader, start=2):
                     if not row:
                         continue
