@@ -88,8 +88,9 @@ def flight_names(which: str) -> list[str]:
 
 
 def tables(
-    name: str, make, seed: int, out: Path, cands: list[str], drop: frozenset[str] = frozenset()
-) -> tuple[Path, Path]:
+    name: str, make, seed: int, out: Path, cands: list[str], drop: frozenset[str] = frozenset(),
+    prior_offset_m: float = DEFAULT_PRIOR_OFFSET_M,
+) -> tuple[Path, Path]:  # fmt: skip
     """``(performance csv, features csv)`` of one flight, evaluating only what is missing
     (context columns in ``drop`` are not needed, so their absence does not make it stale)."""
     tp, fp = out / f"{name}.csv", out / f"{name}.ctx.features.csv"
@@ -109,6 +110,7 @@ def tables(
     pos = {int(r.index): i for i, r in enumerate(fl.records)}
     if missing:
         new = evaluate_flight(fl, missing, frames=[pos[f] for f in wanted], n_workers=1,
+                              prior_offset_m=prior_offset_m,
                               seed=seed, window_m=window)  # fmt: skip
         df = _frame(new) if have is None or have.empty else pd.concat([have, _frame(new)])
         PerformanceTable.from_rows(df.to_dict("records")).sorted().save_csv(tp)
@@ -118,7 +120,7 @@ def tables(
         rows = []
         for f in wanted:
             frame = fl[pos[f]]
-            prior = prior_for(frame.record, seed, DEFAULT_PRIOR_OFFSET_M)
+            prior = prior_for(frame.record, seed, prior_offset_m)
             rows.append(ctx.extract_frame(frame, fl.reference, prior, window_m=window))
         for j, nm in enumerate(ctx.feature_names):
             img[nm] = np.asarray(rows)[:, j]
@@ -239,6 +241,9 @@ def main() -> None:
     ap.add_argument("--sequential", nargs="*", default=None,
                     help="also judge these sequential choosers in flight order"
                          " (single-best lock-rf lock-rf+prev)")  # fmt: skip
+    ap.add_argument("--prior-offset", type=float, default=DEFAULT_PRIOR_OFFSET_M,
+                    help="the prior's distance from the truth, uniform on a disk of this radius"
+                         " (m; a table directory holds one value)")  # fmt: skip
     ap.add_argument("--time", choices=["cpu", "wall"], default="cpu",
                     help="the time column that time weights charge (cpu_ms or runtime_ms)")  # fmt: skip
     args = ap.parse_args()
@@ -254,7 +259,7 @@ def main() -> None:
             seed, make = int(nm[1:]), partial(synthetic, int(nm[1:]), args.frames, args.stride)
         else:
             seed, make = int(nm.rsplit("-s", 1)[1]), partial(naip, nm, args.naip_frames)
-        paths.append(tables(nm, make, seed, args.out, args.candidates, drop))
+        paths.append(tables(nm, make, seed, args.out, args.candidates, drop, args.prior_offset))
     ctx = {"both": (False, True), "on": (True,), "off": (False,)}[args.context]
     time_column = {"cpu": "cpu_ms", "wall": "runtime_ms"}[args.time]
     for crit in args.criteria:

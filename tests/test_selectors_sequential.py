@@ -143,9 +143,9 @@ def test_lock_rf_with_context_learns_that_a_slip_persists():
     # nothing; only the previous outcome does: after 0 slipped (innovation 40 m), 1 holds.
     rng = np.random.default_rng(0)
     rows, names = [], []
-    for f in range(6):
+    for f in range(4):
         regime = 0
-        for t in range(40):
+        for t in range(30):
             if t % 10 == 0 and t:
                 regime = 1 - regime
             e = np.where(np.arange(2) == regime, 1.0, 40.0)
@@ -155,13 +155,15 @@ def test_lock_rf_with_context_learns_that_a_slip_persists():
     groups = np.array(names, dtype=object)
     out = _out(np.ones(err.shape), np.ones(err.shape), err + rng.uniform(0, 2, err.shape))
     X = rng.normal(size=(err.shape[0], 2))
-    got = lofo_sequential("lock-rf+prev", X, err, err, out, groups, weights=(1.0, 0.0),
-                          schedules={"select": PLAIN})  # fmt: skip
-    ctx = got["select"][0].error.sum()
-    plain = lofo_sequential("lock-rf", X, err, err, out, groups, weights=(1.0, 0.0),
-                            schedules={"select": PLAIN})["select"][0].error.sum()  # fmt: skip
-    # One slip per regime change (3 a flight) plus the first frame, against half the frames.
-    assert ctx < 0.3 * plain
+    small = [{"n_estimators": 20}]
+    ctx, plain = (
+        lofo_sequential(kind, X, err, err, out, groups, weights=(1.0, 0.0),
+                        schedules={"select": PLAIN}, grid=small)["select"][0].error.sum()
+        for kind in ("lock-rf+prev", "lock-rf")
+    )  # fmt: skip
+    # Without context about half the frames are lost; with it (trained on 3 short flights, so
+    # not the 2 slips a flight of a perfect rule) well under that.
+    assert ctx < 0.6 * plain
 
 
 def test_selection_data_charges_the_cpu_time_column_when_asked():

@@ -96,7 +96,8 @@ def lofo_sequential(
     name the per-row result and each fold's picks; the inner fits are shared by the names."""
     union = list(dict.fromkeys(s for group in schedules.values() for s in group))
     n = cost.shape[0]
-    acc = {
+    Picks = list[tuple[dict[str, Any], Schedule]]
+    acc: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, Picks]] = {
         name: (np.empty(n, np.int64), np.empty(n, np.int64), np.empty(n), np.empty(n), [])
         for name in schedules
     }
@@ -116,7 +117,7 @@ def lofo_sequential(
         for name, group in schedules.items():
             cols = [union.index(s) for s in group]
             sub = total[:, cols]
-            gi, sj = np.unravel_index(int(np.argmin(sub)), sub.shape)  # ties: first entries
+            gi, sj = (int(v) for v in np.unravel_index(int(np.argmin(sub)), sub.shape))
             if gi not in fitted:
                 fitted[gi] = fit_expected(
                     kind, X[tr], cost[tr], _sub(out, tr), groups[tr], grid[gi]
