@@ -198,5 +198,10 @@ def test_auto_compares_approaches_on_the_same_inner_folds():
     assert sel.oob_choice_.shape == (60,) and sel.inner_scores_["knn"] < 10
     free = AutoSelector(approaches="knn,regression-rf", margin=-1e9).fit(X, y, **fit)
     assert free.chosen_ == min(free.inner_scores_, key=free.inner_scores_.get)
+    # The default prefers no approach: the least inner cost wins, whichever is listed first.
+    for order in ("knn,regression-rf", "regression-rf,knn"):
+        d = AutoSelector(approaches=order).fit(X, y, **fit)
+        assert d.chosen_ == min(d.inner_scores_, key=d.inner_scores_.get)
+        assert d.oob_runner_up_.shape == (60,) and np.all(d.oob_runner_up_ != d.oob_choice_)
     with pytest.raises(ConfigError, match="inner_folds"):
         AutoSelector(inner_folds=1).fit(X, y, **fit)

@@ -115,7 +115,7 @@ def _save_model(scen, name: str, presolve: bool, out: Path) -> None:
 def _judge_model(scen, path: Path, json_out: Path | None) -> None:
     """A saved model (trained elsewhere) charged on every instance of ``scen``."""
     from mlauvv.selectors.aslib_model import scenario_features
-    from mlauvv.selectors.foldeval import NO_FEATURES, closed_gap, predict_columns
+    from mlauvv.selectors.foldeval import NO_FEATURES, closed_gap, ranked_columns
     from mlauvv.selectors.persistence import load_model
 
     m = load_model(path, check_pipelines=False)
@@ -125,9 +125,9 @@ def _judge_model(scen, path: Path, json_out: Path | None) -> None:
             f"not on {scen.scenario_id}'s {list(scen.algorithms)}"
         )
     rows = np.arange(len(scen))
-    cols = predict_columns(m.selector, scen, rows, scenario_features(m, scen))
+    cols, runner = ranked_columns(m.selector, scen, rows, scenario_features(m, scen))
     feats = m.selector_name not in NO_FEATURES
-    charged = scen.charged(rows, cols, features=feats, schedule=m.schedule)
+    charged = scen.charged(rows, cols, features=feats, schedule=m.schedule, runner_up=runner)
     _, sbs, vbs = scen.sbs_vbs()
     gap = closed_gap(sbs, vbs, float(charged.mean()))
     solved = int(scen.solved(rows, charged).sum())
@@ -140,7 +140,8 @@ def _judge_model(scen, path: Path, json_out: Path | None) -> None:
         from mlauvv.framework.core import safeio
 
         doc = {"selector": m.selector_name, "cost": float(charged.mean()), "solved": solved,
-               "closed_gap": gap, "schedule": m.schedule.to_json()}  # fmt: skip
+               "closed_gap": gap, "schedule": m.schedule.to_json(),
+               "backup": m.schedule.backup or None}  # fmt: skip
         with safeio.atomic_path(Path(json_out)) as tmp:
             tmp.write_text(json.dumps(doc, indent=1), encoding="utf-8")
 

@@ -1,8 +1,9 @@
 """A selector trained on every instance of an ASlib scenario, with its pre-solving schedule,
 as a model file (:mod:`persistence`, ``features.spec`` ``"aslib:<scenario_id>"``).
 
-The schedule is chosen as in the fold evaluation (:func:`foldeval.schedule_for`, from the
-selector's out-of-sample choices), here on all instances. Missing feature values are filled
+The schedule (and its backup slot for the runner-up) is chosen as in the fold evaluation
+(:func:`foldeval.schedule_for`, from the selector's out-of-sample choices), here on all
+instances. Missing feature values are filled
 with the column medians, which the model keeps (``criteria.impute``) so that a new instance's
 features are filled the same way (:func:`scenario_features`).
 """
@@ -47,9 +48,10 @@ def train_scenario_model(
     sel = fit_on(name, scen, rows, X, params=params, regs=regs)
     schedule = Schedule()
     if presolve and scen.runtime:
-        oos = out_of_sample_choices(sel, name, scen, rows, scen.X, params=params, regs=regs)
+        oos, oos2 = out_of_sample_choices(sel, name, scen, rows, scen.X, params=params, regs=regs)
         feats = name not in NO_FEATURES
-        schedule = schedule_for(scen, rows, oos, features=feats, **dict(schedule_search or {}))
+        schedule = schedule_for(scen, rows, oos, features=feats, runner_up=oos2 if feats else None,
+                                **dict(schedule_search or {}))  # fmt: skip
     crit: dict[str, Any] = {"measure": scen.measure, "impute": [float(v) for v in med]}
     if scen.runtime:
         crit["cutoff"] = float(scen.cutoff or 0.0)

@@ -3,11 +3,14 @@ idea, without its configurator).
 
 Every approach in ``approaches`` is fitted on the same ``inner_folds`` seeded folds of the
 training data (with its default hyperparameters) and judged by the cost of its choices on the
-inner held-out folds: a paired comparison, instance by instance. The first approach listed is kept unless another one's
-mean cost is lower by more than ``margin`` paired standard errors (a noisy inner estimate
-should not move the choice away from the default). The chosen approach is then fitted, with
-its own tuning, on all the training data. Its inner-fold choices are ``oob_choice_`` (what a pre-solving schedule
-is chosen from). The outer test fold is never seen.
+inner held-out folds: a paired comparison, instance by instance. The approach with the least
+inner cost is chosen; with a ``margin`` > 0 the first approach listed is kept unless another
+one's mean cost is lower by more than ``margin`` paired standard errors. The default is 0 (no
+approach preferred): the earlier default (1, with ``regression-rf`` listed first) was set after
+seeing a full cross-validation table of the shared ASlib scenarios, a peek at their test folds.
+The chosen approach is then fitted, with its own tuning, on all the training data. Its
+inner-fold choices and runner-ups are ``oob_choice_`` / ``oob_runner_up_`` (what a pre-solving
+schedule and its backup slot are chosen from). The outer test fold is never seen.
 
 Out-of-bag costs are not used to compare approaches: on QBF-2011 the pairwise forests'
 out-of-bag choices showed half the timeouts that inner folds show, which made ``auto`` favour
@@ -22,7 +25,7 @@ import numpy as np
 
 from mlauvv.errors import ConfigError, ModelFileError
 from mlauvv.selectors.base import SelectorBase, resolve_seed
-from mlauvv.selectors.costsensitive import check_costs
+from mlauvv.selectors.costsensitive import check_costs, top_two
 
 
 def _factories() -> dict[str, Any]:
@@ -46,7 +49,7 @@ class AutoSelector(SelectorBase):
         *,
         approaches: str = "regression-rf,pairwise-rf,knn",
         inner_folds: int = 3,
-        margin: float = 1.0,
+        margin: float = 0.0,
         random_state: int | np.random.Generator | None = 0,
     ) -> None:
         self.approaches = approaches
@@ -76,16 +79,18 @@ class AutoSelector(SelectorBase):
         if len(names) > 1 and n >= 2 * k:
             from sklearn.model_selection import KFold
 
-            col = {a: j for j, a in enumerate(cand)}
+            second: dict[str, np.ndarray] = {}
             for a in names:
                 inner[a] = np.empty(n, dtype=np.int64)
+                second[a] = np.empty(n, dtype=np.int64)
             for tr, te in KFold(k, shuffle=True, random_state=seed).split(X):
                 for a in names:
                     # Untuned inside the inner folds (each approach's defaults): the
                     # comparison costs about one tuned fit of the slowest approach.
                     m = facts[a](tune=False, random_state=seed)
                     m.fit(X[tr], y[tr], costs=c[tr], candidates=cand)
-                    inner[a][te] = [col[str(p)] for p in m.predict(X[te])]
+                    # The approaches' classes are the candidates, in order: top two columns.
+                    inner[a][te], second[a][te] = top_two(m.predict_proba(X[te]))
             paid = {a: c[np.arange(n), inner[a]] for a in names}
             self.inner_scores_ = {a: float(v.mean()) for a, v in paid.items()}
             self.chosen_ = names[0]
@@ -99,7 +104,11 @@ class AutoSelector(SelectorBase):
         # Refitted with its own tuning: deploying the untuned defaults judged above gave
         # 0.774 closed gap on CSP-2010, where regression-rf (tuned) gives 0.802.
         self.model_ = facts[self.chosen_](random_state=seed).fit(X, y, costs=c, candidates=cand)
-        self.oob_choice_ = inner.get(self.chosen_, self.model_.oob_choice_)
+        if self.chosen_ in inner:
+            self.oob_choice_, self.oob_runner_up_ = inner[self.chosen_], second[self.chosen_]
+        else:
+            self.oob_choice_ = self.model_.oob_choice_
+            self.oob_runner_up_ = self.model_.oob_runner_up_
         self.classes_ = self.model_.classes_
         return self
 

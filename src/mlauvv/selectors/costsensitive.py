@@ -17,8 +17,8 @@ its *out-of-sample* choices on its own training data: out-of-bag votes/predictio
 forests (each tree judges the instances its bootstrap left out), leave-one-out neighbours for
 k-NN. That is inner validation at the price of one fit per grid value instead of one per inner
 fold; the outer test fold is never seen. ``oob_cost_`` is the mean cost of the kept value's
-out-of-sample choices, ``oob_choice_`` those choices (what a pre-solving schedule is chosen
-from). Out-of-bag costs are noisy judges between close settings: on QBF-2011 the pairwise
+out-of-sample choices, ``oob_choice_`` those choices and ``oob_runner_up_`` the second-ranked
+candidates (what a pre-solving schedule and its backup slot are chosen from). Out-of-bag costs are noisy judges between close settings: on QBF-2011 the pairwise
 forests' out-of-bag choices showed half the timeouts that inner folds show, and choosing
 max_features by them (0.5 in some folds) gave 0.899 closed gap where sqrt alone gives 0.911
 (``auto`` compares approaches on inner folds instead). Forests are stored as JSON tree arrays
@@ -57,6 +57,13 @@ def check_costs(costs: Any, n: int, candidates: Any, who: str) -> tuple[np.ndarr
     return c, cand
 
 
+def top_two(scores: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Columns of the best and the second-best score per row (higher is better; the first
+    of equal scores wins; with one column both are that column)."""
+    order = np.argsort(-scores, axis=1, kind="stable")
+    return order[:, 0], order[:, min(1, scores.shape[1] - 1)]
+
+
 def oob_mean_cost(choice: np.ndarray, costs: np.ndarray) -> float:
     """Mean cost of out-of-sample column choices ``(n,)`` on the training costs."""
     return float(costs[np.arange(costs.shape[0]), choice].mean())
@@ -74,21 +81,35 @@ class CostSelector(SelectorBase):
         self.classes_ = cand
         grid = self.GRID if (self.tune and self.GRID and X.shape[0] >= 4) else [{}]
         self.__dict__.pop("_loo_order", None)  # k-NN's leave-one-out cache, per fit
-        best: tuple[float, dict[str, Any], dict[str, Any], np.ndarray] | None = None
+        best: tuple[float, dict[str, Any], dict[str, Any], Any] | None = None
         for g in grid:
             self._fit_costs(X, c, **g)
-            choice = self._oob_choices(X, c)
+            ranked = self._oob_scores(X, c)
+            if ranked is None:
+                choice = self._oob_choices(X, c)
+                scores: np.ndarray | tuple[np.ndarray] = (choice,)
+            else:
+                choice, scores = np.argmax(ranked, axis=1), ranked
             score = oob_mean_cost(choice, c)
             if best is None or score < best[0]:
-                best = (score, dict(g), self._fitted(), choice)
+                best = (score, dict(g), self._fitted(), scores)
         assert best is not None  # the grid has at least one entry
-        self.oob_cost_, self.chosen_params_, fitted, self.oob_choice_ = best
+        self.oob_cost_, self.chosen_params_, fitted, scores = best
+        if isinstance(scores, np.ndarray):
+            self.oob_choice_, self.oob_runner_up_ = top_two(scores)
+        else:  # only a choice: no runner-up beyond it (a backup slot then does nothing)
+            self.oob_choice_ = self.oob_runner_up_ = scores[0]
         self._restore(fitted)
         self.__dict__.pop("_loo_order", None)
         return self
 
     def _fit_costs(self, X: np.ndarray, costs: np.ndarray, **hp: Any) -> None:
         raise NotImplementedError  # pragma: no cover
+
+    def _oob_scores(self, X: np.ndarray, costs: np.ndarray) -> np.ndarray | None:
+        """``(n, k)`` out-of-sample scores of the candidates, higher is better; None (the
+        default) for a subclass that gives only its choices (``_oob_choices``)."""
+        return None
 
     def _oob_choices(self, X: np.ndarray, costs: np.ndarray) -> np.ndarray:
         raise NotImplementedError  # pragma: no cover
@@ -202,8 +223,8 @@ class PairwiseRFSelector(CostSelector):
                 out[:, q] = v[:, e - m : e].mean(axis=1)
         return out
 
-    def _oob_choices(self, X: np.ndarray, costs: np.ndarray) -> np.ndarray:
-        return np.argmax(self._vote(self.oob_), axis=1)
+    def _oob_scores(self, X: np.ndarray, costs: np.ndarray) -> np.ndarray:
+        return self._vote(self.oob_)
 
     def predict_proba(self, X: Any) -> np.ndarray:
         X = self._validate_predict(X)
@@ -322,8 +343,8 @@ class RegressionRFSelector(CostSelector):
         self.forests_: list[TreeArrays] = forest_arrays(rf)
         self._flat: FlatForest | None = None
 
-    def _oob_choices(self, X: np.ndarray, costs: np.ndarray) -> np.ndarray:
-        return np.argmin(self.oob_, axis=1)
+    def _oob_scores(self, X: np.ndarray, costs: np.ndarray) -> np.ndarray:
+        return -self.oob_
 
     def predict_costs(self, X: Any) -> np.ndarray:
         """Predicted (transformed) cost of each candidate, ``(n, k)``."""
@@ -386,7 +407,7 @@ class KNNSelector(CostSelector):
         # log costs: a neighbour's timeout should not drown every other neighbour's runtime.
         self.logc_ = np.log10(costs - min(costs.min(), 0.0) + 1.0)
 
-    def _oob_choices(self, X: np.ndarray, costs: np.ndarray) -> np.ndarray:
+    def _oob_scores(self, X: np.ndarray, costs: np.ndarray) -> np.ndarray:
         # Leave-one-out: each training instance's neighbours among the others.
         order: np.ndarray | None = self.__dict__.get("_loo_order")
         if order is None or order.shape[0] != X.shape[0]:
@@ -395,7 +416,7 @@ class KNNSelector(CostSelector):
             order = np.argsort(d2, axis=1, kind="stable")
             self.__dict__["_loo_order"] = order
         k = min(self.k_, X.shape[0] - 1)
-        return np.argmin(self.logc_[order[:, :k]].mean(axis=1), axis=1)
+        return -self.logc_[order[:, :k]].mean(axis=1)
 
     def _d2(self, Z: np.ndarray) -> np.ndarray:
         # |z|^2 + |t|^2 - 2 z.t: one matrix product instead of an (n, m, d) difference array.

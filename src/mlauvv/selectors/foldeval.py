@@ -16,8 +16,10 @@ is missing everywhere), learnt on the training folds only.
 
 Pre-solving (``presolve="on"`` or ``"both"``, runtime scenarios): per fold, a static schedule
 (:mod:`presolve`) is chosen on the training folds from the selector's out-of-sample choices
-there (its out-of-bag ones where it has them, else those of ``inner_folds`` inner folds) and
-run before the selector on the test fold. With ``"both"`` every selector (but the oracle)
+there (its out-of-bag ones where it has them, ``auto``'s inner-fold ones, else those of
+``inner_folds`` inner folds) and run before the selector on the test fold; with ``backup``
+(default) the selectors that use features may also get a backup slot for their runner-up
+after the features (:mod:`presolve`), its budget chosen on the same training choices. With ``"both"`` every selector (but the oracle)
 is reported twice, ``NAME`` without and ``NAME+presolve`` with its schedules, from the same
 fits.
 """
@@ -56,16 +58,23 @@ class SelectorScore:
     """Sum over instances of each of the scenario's extra measures (e.g. error_m)."""
     schedules: list[list[dict[str, Any]]] | None = None
     """Per fold, the pre-solving schedule used (None: the selector ran without one)."""
+    backups: list[float] | None = None
+    """Per fold, the backup slot's seconds for the runner-up (0: none)."""
 
     @property
     def schedule(self) -> str:
-        """What the schedule column says: ``-`` without; else folds with one and mean total."""
+        """What the schedule column says: ``-`` without; else folds with one and mean total,
+        and folds with a backup slot and its mean budget."""
         if self.schedules is None:
             return "-"
         used = [sum(float(x["budget"]) for x in f) for f in self.schedules if f]
-        if not used:
-            return f"none of {len(self.schedules)} folds"
-        return f"{len(used)}/{len(self.schedules)} folds, mean {np.mean(used):.3g} s"
+        text = (
+            f"{len(used)}/{len(self.schedules)} folds, mean {np.mean(used):.3g} s"
+            if used
+            else f"none of {len(self.schedules)} folds"
+        )
+        b = [x for x in self.backups or [] if x > 0]
+        return text + (f"; runner-up {len(b)} folds, mean {np.mean(b):.3g} s" if b else "")
 
     @property
     def par10(self) -> float:
@@ -104,6 +113,7 @@ class ScenarioReport:
                 "choices": s.choices,
                 "schedule": s.schedule,
                 "schedules": s.schedules,
+                "backups": s.backups,
                 **({"extras": s.extras} if s.extras else {}),
             }
             for s in self.scores
@@ -164,6 +174,23 @@ def predict_columns(sel: Any, scen: Scenario, rows: np.ndarray, X: np.ndarray) -
     return np.array([col[p] for p in pred], dtype=np.int64)
 
 
+def ranked_columns(
+    sel: Any, scen: Scenario, rows: np.ndarray, X: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(first, runner_up)`` columns: the selector's choice and its second-ranked candidate
+    (by ``predict_proba``; the choice itself where it ranks nothing else)."""
+    first = predict_columns(sel, scen, rows, X)
+    classes = getattr(sel, "classes_", None)
+    if getattr(sel, "needs_costs_to_predict", False) or classes is None or len(classes) < 2:
+        return first, first.copy()
+    from mlauvv.selectors.costsensitive import top_two
+
+    _, second = top_two(np.asarray(sel.predict_proba(X), dtype=np.float64))
+    col = {a: j for j, a in enumerate(scen.algorithms)}
+    runner = np.array([col[str(c)] for c in np.asarray(classes)[second]], dtype=np.int64)
+    return first, runner
+
+
 def out_of_sample_choices(
     sel: Any,
     name: str,
@@ -175,36 +202,66 @@ def out_of_sample_choices(
     regs: Registries | None = None,
     inner_folds: int = 3,
     seed: int = 0,
-) -> np.ndarray:
-    """Column choices for the training ``rows`` that no model trained on them made: the fitted
-    selector's out-of-bag ones (``oob_choice_``, over its ``classes_``) where it has them, else
-    those of ``inner_folds`` seeded inner folds (one fit each)."""
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(choices, runner_ups)`` columns for the training ``rows`` that no model trained on
+    them made: the fitted selector's out-of-bag ones (``oob_choice_``, ``oob_runner_up_``,
+    over its ``classes_``) where it has them, else those of ``inner_folds`` seeded inner folds
+    (one fit each)."""
     oob = getattr(sel, "oob_choice_", None)  # auto: its chosen approach's inner-fold ones
     if oob is not None and len(oob) == len(rows):
         col = {a: j for j, a in enumerate(scen.algorithms)}
-        return np.array([col[str(sel.classes_[c])] for c in oob], dtype=np.int64)
+        cls = np.asarray(sel.classes_)
+        runner = getattr(sel, "oob_runner_up_", oob)
+        return (
+            np.array([col[str(c)] for c in cls[np.asarray(oob)]], dtype=np.int64),
+            np.array([col[str(c)] for c in cls[np.asarray(runner)]], dtype=np.int64),
+        )
     from sklearn.model_selection import KFold
 
     out = np.empty(len(rows), dtype=np.int64)
+    out2 = np.empty(len(rows), dtype=np.int64)
     k = max(2, min(inner_folds, len(rows)))
     for a, b in KFold(k, shuffle=True, random_state=seed).split(rows):
         Xa, Xb = impute(X[a], X[b])
         inner = fit_on(name, scen, rows[a], Xa, params=params, regs=regs)
-        out[b] = predict_columns(inner, scen, rows[b], Xb)
-    return out
+        out[b], out2[b] = ranked_columns(inner, scen, rows[b], Xb)
+    return out, out2
+
+
+BACKUP_SHARES = (0.0, *np.geomspace(0.002, 0.15, 14).tolist())
+"""Backup-slot budgets tried, as shares of the cutoff (0: none)."""
 
 
 def schedule_for(
-    scen: Scenario, rows: np.ndarray, choice: np.ndarray, *, features: bool, **search: Any
+    scen: Scenario,
+    rows: np.ndarray,
+    choice: np.ndarray,
+    *,
+    features: bool,
+    runner_up: np.ndarray | None = None,
+    **search: Any,
 ) -> Schedule:
-    """The pre-solving schedule for training ``rows`` given out-of-sample ``choice``."""
+    """The pre-solving schedule for training ``rows`` given out-of-sample ``choice`` (and, where
+    given, ``runner_up``: then a backup slot of the budget in :data:`BACKUP_SHARES` of the
+    cutoff that least costs there, with its own static schedule; none unless it pays)."""
     if not scen.runtime or len(rows) == 0:
         return Schedule()
-    after = scen.charged(rows, choice, features=features)
-    return choose_schedule(
-        scen.cost[rows], after, scen.algorithms, cutoff=float(scen.cutoff or 0.0),
-        penalty=scen.penalty, **search,
-    )  # fmt: skip
+    cutoff = float(scen.cutoff or 0.0)
+    shares = BACKUP_SHARES if runner_up is not None else (0.0,)
+    best: tuple[float, Schedule] | None = None
+    for share in shares:
+        backup = Schedule(backup=share * cutoff)
+        after = scen.charged(rows, choice, features=features, schedule=backup or None,
+                             runner_up=runner_up)  # fmt: skip
+        static = choose_schedule(scen.cost[rows], after, scen.algorithms, cutoff=cutoff,
+                                 penalty=scen.penalty, **search)  # fmt: skip
+        sched = Schedule(static.slots, backup=backup.backup)
+        mean = float(scen.charged(rows, choice, features=features, schedule=sched,
+                                  runner_up=runner_up).mean())  # fmt: skip
+        if best is None or mean < best[0]:
+            best = (mean, sched)
+    assert best is not None
+    return best[1]
 
 
 def _score(
@@ -232,6 +289,7 @@ def evaluate_scenario(
     feature_costs: bool = True,
     presolve: str = "off",
     schedule_search: Mapping[str, Any] | None = None,
+    backup: bool = True,
     regs: Registries | None = None,
     progress: Callable[[str, int, int], None] | None = None,
 ) -> ScenarioReport:
@@ -260,28 +318,33 @@ def evaluate_scenario(
         charged, chosen = np.empty(n), np.empty(n, dtype=np.int64)
         charged_s = np.empty(n)
         schedules: list[list[dict[str, Any]]] = []
+        backups: list[float] = []
         for fi, f in enumerate(folds):
             if progress is not None:
                 progress(name, fi, folds.size)
             te, tr = all_rows[scen.folds == f], all_rows[scen.folds != f]
             Xtr, Xte = impute(scen.X[tr], scen.X[te])
             sel = fit_on(name, scen, tr, Xtr, params=params.get(name), regs=regs)
-            cols = predict_columns(sel, scen, te, Xte)
+            cols, runner = ranked_columns(sel, scen, te, Xte)
             chosen[te] = cols
             charged[te] = scen.charged(te, cols, features=feats)
             if sched:
-                oos = out_of_sample_choices(sel, name, scen, tr, scen.X[tr],
-                                            params=params.get(name), regs=regs)  # fmt: skip
-                s = schedule_for(scen, tr, oos, features=feats, **search)
+                oos, oos2 = out_of_sample_choices(sel, name, scen, tr, scen.X[tr],
+                                                  params=params.get(name), regs=regs)  # fmt: skip
+                # A backup slot only for selectors that rank the candidates by features.
+                s = schedule_for(scen, tr, oos, features=feats,
+                                 runner_up=oos2 if feats and backup else None, **search)  # fmt: skip
                 schedules.append(s.to_json())
-                charged_s[te] = scen.charged(te, cols, features=feats, schedule=s)
+                backups.append(s.backup)
+                charged_s[te] = scen.charged(te, cols, features=feats, schedule=s,
+                                             runner_up=runner)  # fmt: skip
         secs = (time.perf_counter() - t0, time.process_time() - c0)
         gap = lambda v: closed_gap(sbs_mean, vbs_mean, v)  # noqa: E731
         if presolve != "on" or not sched:
             scores.append(_score(scen, name, charged, chosen, secs, gap))
         if sched:
             row = _score(scen, f"{name}+presolve", charged_s, chosen, secs, gap)
-            row.schedules = schedules
+            row.schedules, row.backups = schedules, backups
             scores.append(row)
     return ScenarioReport(
         scenario_id=scen.scenario_id, measure=scen.measure, runtime=scen.runtime,

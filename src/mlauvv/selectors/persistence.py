@@ -10,6 +10,7 @@ Layout (``format: "mlauvv-selector"``, ``version: 1``)::
      "target": "class", "class_map": {"building": "..."} | null,
      "criteria": {"error": 1.0, "time_ms": 0.0, "invalid_error_m": 42.0},
      "schedule": [{"algorithm": "QuBE", "budget": 9.1}, ...] | null,  # optional, see below
+     "backup": 278.0 | null,                  # optional: the runner-up's slot, seconds
      "state": {...}}                          # learned arrays as nested lists (see each selector)
 
 A model trained on an ASlib scenario has ``features.spec`` ``"aslib:<scenario_id>"``: its
@@ -17,7 +18,9 @@ features are the scenario's feature_values columns (not computed by a plugin) an
 ``pipelines`` the scenario's algorithm names (not localisation pipelines); ``criteria`` holds
 the ``cutoff``. ``schedule`` is the pre-solving schedule run before the selector
 (:mod:`presolve`): slots of an algorithm among ``pipelines`` and a budget in seconds, together
-below the cutoff; absent or null: none.
+below the cutoff; absent or null: none. ``backup`` is the seconds the selector's runner-up runs
+after the features, before its first choice (absent or null: none); schedule and backup
+together stay below the cutoff.
 
 Loading reads JSON only (``json.loads`` never runs code), maps ``selector`` through the
 registry (never an import path), rebuilds the selector from plain numbers with shape checks,
@@ -40,7 +43,7 @@ from mlauvv.framework.core.registry import Registries, registries
 from mlauvv.framework.core.safeio import atomic_path
 from mlauvv.framework.core.validate import check_file_size, json_depth, limit
 from mlauvv.framework.evaluation.pipeline import PipelineSpec
-from mlauvv.selectors.presolve import Schedule
+from mlauvv.selectors.presolve import Schedule, backup_from_json
 
 FORMAT = "mlauvv-selector"
 VERSION = 1
@@ -125,7 +128,8 @@ def model_document(model: SelectorModel) -> dict[str, Any]:
         "target": model.target,
         "class_map": dict(model.class_map) if model.class_map is not None else None,
         "criteria": dict(model.criteria),
-        "schedule": model.schedule.to_json() if model.schedule else None,
+        "schedule": model.schedule.to_json() if model.schedule.slots else None,
+        "backup": model.schedule.backup if model.schedule.backup > 0 else None,
         "state": sel._get_state(),
     }
 
@@ -244,11 +248,13 @@ def _build(doc: dict[str, Any], regs: Registries, check_pipelines: bool) -> Sele
     if not isinstance(crit, dict):
         raise ModelFileError("'criteria' must be an object")
     schedule = Schedule.from_json(doc.get("schedule"), algorithms=pipelines)
+    schedule = Schedule(schedule.slots, backup=backup_from_json(doc.get("backup")))
     cutoff = crit.get("cutoff")
-    if schedule and not (isinstance(cutoff, int | float) and schedule.total < cutoff):
+    spent = schedule.total + schedule.backup
+    if schedule and not (isinstance(cutoff, int | float) and spent < cutoff):
         raise ModelFileError(
-            f"'schedule' takes {schedule.total:g} s, which needs a 'criteria.cutoff' above it "
-            f"(got {cutoff!r})"
+            f"'schedule' and 'backup' take {spent:g} s, which needs a 'criteria.cutoff' above "
+            f"it (got {cutoff!r})"
         )
     from mlauvv.framework.core.features import make_features
 

@@ -10,7 +10,13 @@ A :class:`Schedule` is a list of slots ``(algorithm, budget seconds)`` run one a
   paid without a schedule (feature cost if the selector uses features, the selected
   algorithm's runtime; a feature step that presolves it costs its cumulative feature time),
   and all that against the one cutoff: ``P + features + runtime > cutoff`` is a timeout,
-  charged PAR10's 10 x cutoff.
+  charged PAR10's 10 x cutoff;
+* a ``backup`` of ``B`` seconds (a per-instance slot, as in 3S or SUNNY's schedules of the
+  neighbours' solvers): after the features, the selector's *runner-up* runs for ``B``
+  seconds before its first choice. Where the runner-up solves within ``B`` the instance costs
+  ``P + features + its runtime``; else ``P + features + B + the first choice's runtime``,
+  again against the cutoff. A selector's second guess is often right where its first is
+  wrong, and one rescued timeout pays ``B`` on many instances.
 
 :func:`choose_schedule` picks the schedule on *training* instances only: the one that least
 costs there given the selector's *out-of-sample* choices (out-of-bag or inner-CV choices;
@@ -42,6 +48,12 @@ class Schedule:
     """Slots run in order before feature computation; empty: no pre-solving."""
 
     slots: tuple[Slot, ...] = ()
+    backup: float = 0.0
+    """Seconds the selector's runner-up runs after the features (0: no backup slot)."""
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.backup) and self.backup >= 0):
+            raise ConfigError(f"schedule: backup must be seconds >= 0, got {self.backup!r}")
 
     @property
     def total(self) -> float:
@@ -49,10 +61,11 @@ class Schedule:
         return float(sum(s.budget for s in self.slots))
 
     def __bool__(self) -> bool:
-        return bool(self.slots)
+        return bool(self.slots) or self.backup > 0
 
     def describe(self) -> str:
-        return ", ".join(f"{s.algorithm} {s.budget:.3g} s" for s in self.slots) or "none"
+        text = ", ".join(f"{s.algorithm} {s.budget:.3g} s" for s in self.slots) or "none"
+        return text + (f"; runner-up {self.backup:.3g} s" if self.backup > 0 else "")
 
     def to_json(self) -> list[dict[str, Any]]:
         return [{"algorithm": s.algorithm, "budget": s.budget} for s in self.slots]
@@ -92,10 +105,50 @@ class Schedule:
         for s in self.slots:
             if s.algorithm not in algorithms:
                 raise ConfigError(f"schedule: {s.algorithm!r} is not among {algorithms}")
-        if self.total >= cutoff:
+        if self.total + self.backup >= cutoff:
             raise ConfigError(
-                f"schedule: its {self.total:g} s reach the cutoff {cutoff:g} s (nothing left)"
+                f"schedule: its {self.total + self.backup:g} s reach the cutoff {cutoff:g} s "
+                "(nothing left)"
             )
+
+
+def backup_from_json(doc: Any) -> float:
+    """A model file's ``backup`` (seconds > 0, or null: none); :class:`ModelFileError` if not."""
+    if doc is None:
+        return 0.0
+    if (
+        isinstance(doc, bool)
+        or not isinstance(doc, int | float)
+        or not (math.isfinite(doc) and doc > 0)
+    ):
+        raise ModelFileError(f"'backup' must be seconds > 0 or null, got {doc!r}")
+    return float(doc)
+
+
+def with_backup(
+    base: np.ndarray,
+    first: np.ndarray,
+    second: np.ndarray,
+    cost: np.ndarray,
+    spent: np.ndarray,
+    budget: float,
+    cutoff: float,
+    penalty: float,
+) -> np.ndarray:
+    """What instances pay when the runner-up ``second`` runs ``budget`` s before ``first``.
+
+    ``base`` ``(n,)``: their cost without the backup (the first choice's runtime + ``spent``,
+    or the penalty); ``cost`` ``(n, k)`` PAR10 of every algorithm; ``spent`` ``(n,)`` what
+    each had spent before the selected algorithms ran (its features), NaN where the instance
+    never reaches them (a feature step solved it: ``base`` stays).
+    """
+    rows = np.arange(base.shape[0])
+    c2 = cost[rows, second]
+    runs = np.isfinite(spent) & (second != first)
+    spent = np.nan_to_num(spent)
+    t = np.where(c2 <= budget, spent + c2, np.where(base < penalty, base + budget, penalty))
+    t = np.where(t > cutoff, penalty, t)
+    return np.where(runs, t, base)
 
 
 def presolved_at(cost: np.ndarray, columns: list[int], budgets: list[float]) -> np.ndarray:

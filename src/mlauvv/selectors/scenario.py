@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from mlauvv.errors import ConfigError, DataError
-from mlauvv.selectors.presolve import Schedule, after_presolve, presolved_at
+from mlauvv.selectors.presolve import Schedule, after_presolve, presolved_at, with_backup
 
 PAR_FACTOR = 10.0
 
@@ -115,29 +115,40 @@ class Scenario:
         *,
         features: bool = True,
         schedule: Schedule | None = None,
+        runner_up: np.ndarray | None = None,
     ) -> np.ndarray:
         """Cost of running algorithm column ``choice[i]`` on instance ``rows[i]``.
 
         With ``features`` (a selector that needs features) a runtime scenario charges the
         feature cost: feature time + runtime over the cutoff is a timeout, and an instance that
         a feature step presolved costs that step's cumulative feature time. A pre-solving
-        ``schedule`` runs first (runtime scenarios; accounting in :mod:`presolve`).
+        ``schedule`` runs first (runtime scenarios; accounting in :mod:`presolve`); its backup
+        slot, if any, runs the selector's ``runner_up`` columns after the features.
         """
         rows, choice = np.asarray(rows), np.asarray(choice)
         base = self.cost[rows, choice]
+        cut = float(self.cutoff or 0.0)
+        pre = self._pre()[rows]
         if self.runtime and features:
             fc = self._fc()[rows]
             total = np.where(base < self.penalty, base + fc, self.penalty)
-            total = np.where(total > float(self.cutoff or 0.0), self.penalty, total)
-            pre = self._pre()[rows]
-            cut = float(self.cutoff or 0.0)
+            total = np.where(total > cut, self.penalty, total)
             base = np.where(np.isfinite(pre), np.where(pre <= cut, pre, self.penalty), total)
         if not (schedule and self.runtime):
             return base
-        schedule.check(self.algorithms, float(self.cutoff or 0.0))
+        schedule.check(self.algorithms, cut)
+        if schedule.backup > 0:
+            if runner_up is None:
+                raise ConfigError("a schedule with a backup slot needs the selector's runner-up")
+            # What each instance spent before the selected algorithms: its features (NaN where
+            # a feature step solved it, so that it never gets there).
+            spent = self._fc()[rows] if features else np.zeros(rows.shape[0])
+            spent = np.where(features & np.isfinite(pre), np.nan, spent)
+            base = with_backup(base, choice, np.asarray(runner_up), self.cost[rows], spent,
+                               schedule.backup, cut, self.penalty)  # fmt: skip
         cols = [self.algorithms.index(s.algorithm) for s in schedule.slots]
         at = presolved_at(self.cost[rows], cols, [s.budget for s in schedule.slots])
-        rest = after_presolve(base, schedule.total, float(self.cutoff or 0.0), self.penalty)
+        rest = after_presolve(base, schedule.total, cut, self.penalty)
         return np.where(np.isfinite(at), at, rest)
 
     def solved(self, rows: np.ndarray, charged: np.ndarray) -> np.ndarray:
