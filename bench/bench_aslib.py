@@ -4,7 +4,8 @@ feature costs charged), beside the baselines quoted in issue 12, and the time pe
 Run: ``python bench/bench_aslib.py [--data DIR] [--scenarios SAT11-HAND ...]
 [--selectors pairwise-rf ...] [--presolve off|on|both] [--json OUT]``. With ``both`` (the
 default) every selector is also reported as ``NAME+presolve``: a static pre-solving schedule
-chosen on the training folds (:mod:`mlauvv.selectors.presolve`) runs before it; the time of a
+chosen on the training folds (:mod:`mlauvv.selectors.presolve`) runs before it, and a backup
+slot for its runner-up after the features where that paid on the training folds; the time of a
 selector covers both rows (one set of fits). ``--data`` defaults to ``$MLAUVV_DATA/aslib`` or
 ``../shared/data/aslib``. SBS convention: the best algorithm by mean PAR10 over all instances
 (as the ASlib/LLAMA pages); VBS: each instance's best; closed gap ``(SBS - AS) / (SBS - VBS)``.

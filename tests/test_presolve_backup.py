@@ -139,3 +139,13 @@ def test_evaluation_reports_backups_and_model_files_keep_them(tiny, tmp_path):
         with pytest.raises(ModelFileError, match=match) as exc:
             load_model(path, check_pipelines=False)
         assert str(path) in str(exc.value) and "\n" not in str(exc.value)
+
+
+def test_the_kind_of_schedule_is_judged_on_held_out_training_rows():
+    # One instance of 40 is rescued by an 8 s backup: chosen and judged on the same rows it
+    # pays (990 s against 39 x 8), but a backup found without that instance never pays on it.
+    cost = np.full((40, 2), 50.0)
+    cost[:1, 0], cost[:1, 1] = 1000.0, 8.0
+    scen, rows, a, b = _scenario(cost), np.arange(40), np.zeros(40, int), np.ones(40, int)
+    assert schedule_for(scen, rows, a, features=False, runner_up=b, check_folds=0).backup >= 8
+    assert not schedule_for(scen, rows, a, features=False, runner_up=b)

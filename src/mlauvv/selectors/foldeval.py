@@ -231,23 +231,24 @@ def out_of_sample_choices(
 BACKUP_SHARES = (0.0, *np.geomspace(0.002, 0.15, 14).tolist())
 """Backup-slot budgets tried, as shares of the cutoff (0: none)."""
 
+SCHEDULE_KINDS = ("none", "static", "backup")
+"""What a schedule may hold, simplest first: nothing, static slots, static slots + backup."""
 
-def schedule_for(
+
+def _search(
     scen: Scenario,
     rows: np.ndarray,
     choice: np.ndarray,
-    *,
+    runner_up: np.ndarray | None,
+    kind: str,
     features: bool,
-    runner_up: np.ndarray | None = None,
-    **search: Any,
+    search: Mapping[str, Any],
 ) -> Schedule:
-    """The pre-solving schedule for training ``rows`` given out-of-sample ``choice`` (and, where
-    given, ``runner_up``: then a backup slot of the budget in :data:`BACKUP_SHARES` of the
-    cutoff that least costs there, with its own static schedule; none unless it pays)."""
-    if not scen.runtime or len(rows) == 0:
+    """The schedule of ``kind`` that least costs on ``rows`` (their out-of-sample choices)."""
+    if kind == "none" or len(rows) == 0:
         return Schedule()
     cutoff = float(scen.cutoff or 0.0)
-    shares = BACKUP_SHARES if runner_up is not None else (0.0,)
+    shares = BACKUP_SHARES if kind == "backup" else (0.0,)
     best: tuple[float, Schedule] | None = None
     for share in shares:
         backup = Schedule(backup=share * cutoff)
@@ -262,6 +263,47 @@ def schedule_for(
             best = (mean, sched)
     assert best is not None
     return best[1]
+
+
+def schedule_for(
+    scen: Scenario,
+    rows: np.ndarray,
+    choice: np.ndarray,
+    *,
+    features: bool,
+    runner_up: np.ndarray | None = None,
+    check_folds: int = 5,
+    seed: int = 0,
+    **search: Any,
+) -> Schedule:
+    """The pre-solving schedule for training ``rows`` given out-of-sample ``choice`` (and, where
+    given, ``runner_up``: then a backup slot of a budget in :data:`BACKUP_SHARES` of the
+    cutoff may be added).
+
+    Which kind of schedule (:data:`SCHEDULE_KINDS`) is decided by ``check_folds`` seeded folds
+    of the training rows: each kind's search runs on the other folds and is charged on the
+    held-out one; the kind with the least total wins (ties: the simpler), then its search runs
+    on all rows. Choosing a schedule and judging it on the same instances favours the richer
+    kinds (on CSP-2010 an in-sample backup slot cost pairwise-rf 0.06 of closed gap).
+    """
+    if not scen.runtime or len(rows) == 0:
+        return Schedule()
+    kinds = [k for k in SCHEDULE_KINDS if k != "backup" or runner_up is not None]
+    rows, choice = np.asarray(rows), np.asarray(choice)
+    pick = kinds[-1]
+    if check_folds >= 2 and len(rows) >= 2 * check_folds:
+        from sklearn.model_selection import KFold
+
+        paid = dict.fromkeys(kinds, 0.0)
+        for a, b in KFold(check_folds, shuffle=True, random_state=seed).split(rows):
+            r2a = None if runner_up is None else runner_up[a]
+            r2b = None if runner_up is None else runner_up[b]
+            for k in kinds:
+                s = _search(scen, rows[a], choice[a], r2a, k, features, search)
+                paid[k] += float(scen.charged(rows[b], choice[b], features=features,
+                                              schedule=s or None, runner_up=r2b).sum())  # fmt: skip
+        pick = min(kinds, key=lambda k: paid[k])
+    return _search(scen, rows, choice, runner_up, pick, features, search)
 
 
 def _score(
