@@ -296,10 +296,16 @@ def run(args) -> None:
         "  frames with a fix (fly)",
         *flown[1:],
     ]
+    searched = (
+        "the renders' stated error"
+        if args.cv_heading_sigma is None
+        else f"sigma {args.cv_heading_sigma:g} deg"
+    )
     print(
         f"\nshare of frames within {WITHIN_M:g} m (%), mean over seeds {args.seeds}, "
         f"{args.frames} frames each; CV rows: evaluate_flight on every {args.cv_stride}th "
-        f"frame, headings searched within 3 sigma of the prior; fused rows: run_fly over all frames, chooser {fly_default}"
+        f"frame, headings searched within 3 sigma ({searched}) of the prior; "
+        f"fused rows: run_fly over all frames, chooser {fly_default}"
     )
     w = max(len(r) for r in rows) + 1
     cw = max(9, *(len(c) + 1 for c in cols))
