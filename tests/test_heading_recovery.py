@@ -113,6 +113,37 @@ def test_a_turn_nothing_measured_makes_the_next_fix_search_until_one_measures_th
     assert not h.needs_search
 
 
+def test_while_recovering_a_heading_uncertain_beyond_5_degrees_is_searched():
+    # Synthetic seed 45: a state 9 deg off with a sigma of 9.3 deg (3 sigma short of the
+    # 30 deg at which any fix searches) flew 200 frames on false fixes without searching.
+    noisy = _jittery(HeadingState(90.0, 9.3**2))
+    assert noisy.recovering and noisy.needs_search
+    compass = HeadingState(90.0, 9.3**2)
+    for d in np.random.default_rng(1).normal(0.0, 1.4, 20):
+        compass.prior_jitter(float(d), 0.0)
+    assert not compass.needs_search  # a heading sensor: the plain rule (3 sigma > 30 deg)
+    assert not _jittery(HeadingState(90.0, 4.0**2)).needs_search
+
+
+def test_refused_searches_reset_the_state_only_where_vo_measured_the_frame():
+    from mlauvv.framework.core.types import Measurement
+    from mlauvv.framework.navigation.loop_helpers import correct_heading
+    from mlauvv.framework.navigation.track import TrackHeading
+
+    def searched(found: float) -> Measurement:
+        return Measurement(
+            position=np.zeros(2), covariance=np.eye(2), confidence=5.0, valid=True,
+            extras={"heading_deg": found, "heading_sigma_deg": 3.0, "heading_measured": True},
+        )  # fmt: skip
+
+    for vo_measured, reset in ((True, True), (False, False)):
+        h = _jittery(HeadingState(90.0, 2.0**2))
+        for found in (125.0, 127.0):  # two searches 35-37 deg off, each refused by the gate
+            correct_heading(h, TrackHeading(1e9), searched(found), vo_measured)
+        assert (abs(wrap180(h.mean - 127.0)) < 1.0) is reset, (vo_measured, h.mean)
+        assert (abs(wrap180(h.mean - 90.0)) < 1.0) is not reset
+
+
 def _white_priors(truth_deg: float, n: int, seed: int) -> np.ndarray:
     return (truth_deg + 30.0 * np.random.default_rng(seed).standard_normal(n)) % 360.0
 
