@@ -11,7 +11,8 @@ the ratio to ``cv2.matchTemplate`` of a 72x90 template in a 400x400 window timed
 ``cpu fr/s`` and ``/ref`` use this thread's CPU time (``time.thread_time``; OpenCV runs on one
 thread here), which a loaded machine inflates less than the wall clock; ``/ref`` is the loop's CPU
 ms per frame over the reference op's, timed (CPU) just before and after each loop. Column
-``searched`` counts the frames whose fix searched headings (``search_evals`` > 1).
+``searched`` counts the frames whose fix searched headings (``locate``'s own search:
+``search_evals`` > 1; the navigator's position-consistent one: ``heading_measured``).
 """
 
 from __future__ import annotations
@@ -82,7 +83,8 @@ def speed(args) -> None:
                 if log.start is None:
                     log.start = nav.start_
                 log.add(step)
-                searched += int(step.fix.extras.get("search_evals", 1) > 1)
+                ex = step.fix.extras
+                searched += int(ex.get("search_evals", 1) > 1 or bool(ex.get("heading_measured")))
             wall, cpu = time.perf_counter() - t0, time.thread_time() - c0
             ref_cpu = (ref_cpu + reference_op_ms(50, time.thread_time)) / 2
             cpu_ms = cpu / len(frames) * 1e3
