@@ -150,20 +150,31 @@ def test_a_coasted_displacement_links_only_distinct_candidates():
     assert not fix.valid
 
 
-def test_coasting_does_not_carry_the_estimate_off_the_reference():
+def test_a_displacement_never_carries_the_estimate_off_the_reference():
     ref = textured_reference(0)
-    _, n0, e1, n1 = ref.extent()
+    e0, n0, e1, n1 = ref.extent()
     origin = np.array([e1 - 20.0, 0.5 * (n0 + n1)])
     out = keep_on_reference(_coasted([100.0, 10.0], 30.0**2), origin, ref)
-    assert bool(ref.contains(*(origin + out.position)))
-    assert 15.0 < out.position[0] < 20.0 and out.position[1] == pytest.approx(
-        out.position[0] / 10.0
-    )
+    end = origin + out.position
+    assert bool(ref.contains(*end))
+    # On the nearest point of the reference, a little inside its border (INWARD_M).
+    assert e1 - 12.0 < end[0] < e1 - 8.0 and end[1] == pytest.approx(origin[1] + 10.0, abs=1.0)
     np.testing.assert_allclose(out.covariance, np.eye(2) * 30.0**2)  # as uncertain as before
     inside = _coasted([-50.0, 10.0], 1.0)
     assert keep_on_reference(inside, origin, ref) is inside
-    off = np.array([e1 + 50.0, n0 - 50.0])  # a start off the map is not moved
-    assert keep_on_reference(inside, off, ref) is inside
+    # An estimate already off the map (a wrong heading flew it there) is brought back; unless
+    # the flight started off the map (it may still be flying towards it).
+    off = np.array([e1 + 50.0, n0 - 50.0])
+    back = keep_on_reference(inside, off, ref)
+    assert bool(ref.contains(*(off + back.position))) and "ended on the reference" in back.reason
+    assert keep_on_reference(inside, off, ref, bring_back=False) is inside
+    # A reference with a no-data area: the valid part is what counts.
+    valid = np.zeros(ref.shape, bool)
+    valid[:, : ref.shape[1] // 2] = True
+    half = ReferenceMap(ref.image, ref.transform, crs=ref.crs, valid=valid)
+    mid = np.array([0.5 * (e0 + e1) - 30.0, origin[1]])
+    out = keep_on_reference(_coasted([100.0, 0.0], 1.0), mid, half)
+    assert bool(half.contains(*(mid + out.position))) and out.position[0] < 30.0
 
 
 def test_a_unique_whole_reference_peak_needs_no_second_frame():

@@ -145,10 +145,6 @@ def test_a_coasted_displacement_never_confirms_a_whole_reference_fix():
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(
-    strict=True,
-    reason="#11 target not met: 20 of 167 Seneca estimates lie off the reference (README)",
-)
 def test_seneca_default_flight_stays_on_its_reference(data_dir, tmp_path):
     from mlauvv.cli import main
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any, TypeGuard
 
 import numpy as np
@@ -28,25 +29,68 @@ def widen_by_heading(meas: Measurement, sigma_deg: float) -> Measurement:
     return meas.with_(covariance=meas.covariance + s * s * np.outer(across, across))
 
 
-def keep_on_reference(meas: Measurement, origin: np.ndarray, ref: ReferenceMap) -> Measurement:
-    """A coasted displacement shortened so that it does not carry the estimate off the
-    reference (its covariance kept): coasting extrapolates the last velocity, and over a long
-    gap (Seneca: 73 s between two frames, a loop outside the survey) it would fly on straight,
-    350 m off the map, where no fix can reach it, while the drone was surveying that map.
-    The reference is the prior on where it flies; a start off it is left as is."""
+def keep_on_reference(
+    meas: Measurement, origin: np.ndarray, ref: ReferenceMap, *, bring_back: bool = True
+) -> Measurement:
+    """A displacement that would carry the estimate off the reference, ending instead on the
+    nearest point of the reference's valid area (its covariance kept).
+
+    The reference is the prior on where the drone flies (a survey flies over the map it is
+    matched against): coasting extrapolates the last velocity, and over a long gap (Seneca: 73
+    s between two frames, a loop outside the survey) it flew on straight, 350 m off the map,
+    where no fix can reach it; VO turned with a heading gone wrong does the same, and once off
+    the map a shortened step alone never brings it back (the particles' noise keeps it there).
+    So an estimate already off is brought back too, unless ``bring_back`` is False (a flight
+    that started off the map may still be flying towards it)."""
     o = np.asarray(origin, float)
     d = meas.position
-    if not (np.all(np.isfinite(o)) and np.all(np.isfinite(d))) or not bool(ref.contains(*o)):
+    if not (np.all(np.isfinite(o)) and np.all(np.isfinite(d))):
         return meas
-    if bool(ref.contains(*(o + d))):
+    target = o + d
+    if bool(ref.contains(*target)) or not (bring_back or bool(ref.contains(*o))):
         return meas
-    # The farthest of 64 points along d that lies on the (valid) reference.
-    t = np.linspace(0.0, 1.0, 65)
-    inside = np.asarray(ref.contains(o[0] + t * d[0], o[1] + t * d[1]), bool)
-    lo = float(t[inside].max())
+    near = nearest_on_reference(ref, target)
+    if near is None:
+        return meas
     return meas.with_(
-        position=lo * d, reason=f"{meas.reason}; shortened to {lo:.2f} on the reference"
+        position=near - o,
+        reason=f"{meas.reason}; ended on the reference, {float(np.hypot(*(near - target))):.0f} m "
+        "from where it pointed",
     )
+
+
+_NEAREST: dict[int, tuple[Any, np.ndarray]] = {}
+"""Per reference mask: the index of the nearest valid pixel of every pixel (one at a time)."""
+INWARD_M = 10.0
+"""The valid area is eroded by this much first, so that the point lies inside it and the
+particles' spread around it (the mean of 1,000 particles of a 200 m cloud moves by 6 m a
+step) does not carry the estimate back over the border."""
+
+
+def nearest_on_reference(ref: ReferenceMap, point: np.ndarray) -> np.ndarray | None:
+    """The map point of the valid pixel nearest ``point`` (None: the reference has none)."""
+    from scipy import ndimage
+
+    h, w = ref.shape
+    valid = np.ones((h, w), bool) if ref.valid is None else np.asarray(ref.valid, bool)
+    key = id(ref.valid) if ref.valid is not None else id(ref)
+    hit = _NEAREST.get(key)
+    if hit is None or hit[0] is not (ref.valid if ref.valid is not None else ref):
+        px = max(1, round(INWARD_M / ref.gsd))
+        inner = ndimage.binary_erosion(valid, iterations=px, border_value=0)
+        if not inner.any():
+            inner = valid
+        if not inner.any():
+            return None
+        idx = ndimage.distance_transform_edt(~inner, return_distances=False, return_indices=True)
+        _NEAREST.clear()
+        hit = _NEAREST[key] = (ref.valid if ref.valid is not None else ref, np.asarray(idx))
+    col, row = ref.map_to_pixel(point[0], point[1])
+    ci = int(np.clip(np.rint(col), 0, w - 1))
+    ri = int(np.clip(np.rint(row), 0, h - 1))
+    r, c = hit[1][0, ri, ci], hit[1][1, ri, ci]
+    e, n = ref.pixel_to_map(c, r)
+    return np.array([float(e), float(n)])
 
 
 def variance(m: Measurement) -> float:
@@ -119,6 +163,64 @@ def _refused_search(
         heading.refused = None
     else:
         heading.refused = delta
+
+
+STEADY_TURN_DEG = 15.0
+"""Priors changing by less than this from one frame to the next are a straight leg."""
+STEADY_OFF_DEG = 45.0
+"""A state this far from the priors of a straight leg is wrong: a GPS track there is off by
+its crab angle (Seneca: up to 25-30 deg on one leg, against the image-matched headings)."""
+STEADY_FRAMES = 2
+"""Frames in a row of a straight leg whose prior the state is that far from, before the state
+is put in doubt (chosen on Seneca: 2 gave a fused mean of 54.2 m; resetting the state to the
+prior instead, which a compass biased by 60 deg defeats, 51.8 m with 2 and 58.8 m with 3)."""
+STEADY_RESET_SIGMA_DEG = 15.0
+"""Sigma at which a state wider than it takes a steady prior: 3 sigma covers a crab angle, so
+the next fix still searches the headings around the prior."""
+
+
+@dataclass
+class SteadyPriors:
+    """Puts the heading in doubt when the priors fly a straight leg far from the state.
+
+    The state's own test of the priors (``HeadingState.update_prior``) weighs them with a
+    noise it adapts from their innovations, so a state that went wrong makes the priors look
+    noisy and stays wrong: on the real Seneca flight a turn measured from a state 47 deg off
+    left it 85-99 deg from seven priors in a row that agreed to within 10 deg (frames
+    103-109), with the adapted prior sigma at its 30 deg bound. Steady priors are judged by
+    themselves instead: their frame-to-frame change is small (white 30 deg noise changes by
+    42 deg a frame; two steady changes in a row whose priors also lie 45 deg off a state held
+    right happen 0.6 times in 600 frames, simulated). The state is widened to cover the
+    prior, not reset to it, since a steady prior may be the biased one (a compass 60 deg off,
+    ``tests/test_heading_recovery.py``): the fix searches and the images decide. Priors that
+    the heading module judges to be white noise (``HeadingState.recovering``) are left to its
+    recovery."""
+
+    last: float | None = None
+    off: int = 0
+
+    def check(self, heading: HeadingState, prior: float | None) -> bool:
+        """Account this frame's prior; True when it widened the heading."""
+        if not finite(prior) or not heading.known or heading.recovering:
+            self.last, self.off = None, 0
+            return False
+        steady = self.last is not None and abs(wrap180(prior - self.last)) < STEADY_TURN_DEG
+        self.last = float(prior)
+        if steady and heading.sigma > STEADY_RESET_SIGMA_DEG:
+            # A state widened by a VO gap takes the steady prior at what a straight leg's
+            # track is worth, not at the noise adapted from innovations against a wrong state.
+            heading.update(prior, STEADY_RESET_SIGMA_DEG)
+        far = abs(wrap180(prior - heading.mean)) > max(STEADY_OFF_DEG, 3.0 * heading.sigma)
+        self.off = self.off + 1 if steady and far else 0
+        if self.off < STEADY_FRAMES:
+            return False
+        # Widened, not reset: the prior could be the biased one (a compass off by 60 deg is as
+        # steady), so this frame's fix searches every heading between them and the images
+        # decide; if nothing measures the heading, the next steady prior is taken (above).
+        off = abs(wrap180(prior - heading.mean))
+        heading.var = max(heading.var, (0.5 * off) ** 2)
+        self.off = 0
+        return True
 
 
 def check_reference_texture(ref: ReferenceMap) -> None:

@@ -21,6 +21,7 @@ from mlauvv.framework.core.registry import Registries, registries
 from mlauvv.framework.core.steps import Choice, Fault, Step
 from mlauvv.framework.core.types import Flight, Frame, Measurement, ReferenceMap
 from mlauvv.framework.evaluation.pipeline import Pipeline
+from mlauvv.framework.navigation.chains import FixChain
 from mlauvv.framework.navigation.choosers import FixedChooser, PipelineChooser, SelectorChooser
 from mlauvv.framework.navigation.config import NavigatorConfig
 from mlauvv.framework.navigation.fixes import Candidate, confirm, request_fix, with_heading
@@ -39,6 +40,7 @@ from mlauvv.framework.navigation.heading import (
     wrap180,
 )
 from mlauvv.framework.navigation.loop_helpers import (
+    SteadyPriors,
     check_footprint,
     check_reference_texture,
     correct_heading,
@@ -139,6 +141,9 @@ class Navigator:
         prev: Frame | None = None
         heading = HeadingState()
         track = TrackHeading(0.0)
+        steady = SteadyPriors()
+        chain = FixChain()
+        on_map = True
         last_vo: tuple[Measurement, float, float] | None = None
         coasted = misses = n = 0
         candidate: Candidate | None = None
@@ -147,12 +152,14 @@ class Navigator:
             faults: list[Fault] = []
             stage: dict[str, float] = {}
             vo_meas: Measurement | None = None
+            vo_link: Measurement | None = None
             vo_raw: Measurement | None = None
             if prev is None:
                 check_footprint(frame, ref)
                 mean0 = self._start(frame, start)
                 self.start_ = mean0
                 self.fuser.initialize(mean0, np.eye(2) * cfg.init_sigma_m**2, rng=rng)
+                on_map = bool(ref.contains(*mean0))  # else it may still be flying towards it
                 heading = HeadingState.start(
                     frame.heading,
                     cfg.heading_prior_sigma_deg,
@@ -171,11 +178,16 @@ class Navigator:
                     coasted += 1
                     vo_raw = vo_meas
                     vo_meas = self._coast(last_vo, h_before, heading, dt, coasted, vo_raw.reason)
-                    vo_meas = keep_on_reference(vo_meas, self.fuser.estimate().mean, ref)
                 if vo_raw is not None or not vo_meas.valid:
                     track.restart()  # the chain of VO between fixes is broken
+                vo_link = vo_meas  # what links two fixes is where VO says it moved
+                if vo_meas.valid:  # measured too: a wrong heading flies it off the map as well
+                    vo_meas = keep_on_reference(
+                        vo_meas, self.fuser.estimate().mean, ref, bring_back=on_map
+                    )
                 self._timed(stage, "predict", self.fuser.predict, vo_meas)
                 heading.update_prior(frame.heading)
+                steady.check(heading, frame.heading)
             predicted = self.fuser.estimate()
             prediction = np.asarray(predicted.mean, dtype=float)
             choice = self._contain(
@@ -228,7 +240,7 @@ class Navigator:
                 fix, candidate = confirm(
                     fix,
                     candidate,
-                    vo_meas,
+                    vo_link,
                     h_before,
                     min_margin=cfg.reloc_min_margin,
                     unique_margin=cfg.reloc_unique_margin,
@@ -236,6 +248,10 @@ class Navigator:
             else:
                 candidate = None
             fix = innovation_gate(fix, prediction, predicted.covariance, cfg.gate_chi2)
+            if lost is None:
+                fix = chain.check(fix, vo_link, prediction, predicted.covariance)
+            else:
+                chain.reset()
             misses = 0 if fix.valid else misses + 1
             heading.recheck = False  # one search per doubt
             if misses == DOUBT_AFTER_MISSES and lost is None and heading.recovering:
