@@ -202,3 +202,41 @@ def test_select_eval_keeps_an_existing_json_without_force(tables, tmp_path, caps
     rc, _, err = _run([*args, "--force"], capsys)
     assert rc == 0, err
     assert json.loads(js.read_text())["splits"] == [0.5]
+
+
+def _strict_json(path):
+    """Parse as strict JSON: a bare NaN or Infinity (which jq and browsers refuse) fails."""
+
+    def refuse(token):
+        raise AssertionError(f"{path.name}: non-standard JSON token {token}")
+
+    return json.loads(path.read_text(), parse_constant=refuse)
+
+
+def test_select_eval_json_is_strict_where_the_gap_is_undefined(tmp_path, capsys):
+    # One pipeline best on every frame: SBS == VBS, so each closed gap is undefined (NaN).
+    paths = []
+    for k, seed in enumerate((3, 8)):
+        table, feats = make_problem(6, seed=seed)
+        table.loc[table["pipeline"] == "gauss+sobel+ncc", "error_m"] = 0.0
+        paths.append(tmp_path / f"t{k}.csv")
+        table.to_csv(paths[-1], index=False)
+        feats.to_csv(tmp_path / f"t{k}.features.csv", index=False)
+    js = tmp_path / "f.json"
+    rc, _, err = _run(
+        ["select-eval", "--flights", f"{paths[0]},{paths[1]}", "--selectors", "knn",
+         "--json", js], capsys,
+    )  # fmt: skip
+    assert rc == 0, err
+    doc = _strict_json(js)
+    assert doc["schema"] == "mlauvv.select-eval/1"
+    assert doc["selectors"]["knn"]["closed_gap"] is None  # NaN written as null
+    js2 = tmp_path / "t.json"
+    rc, _, err = _run(
+        ["select-eval", "--table", paths[0], "--selectors", "mlp", "--splits", "0.5",
+         "--json", js2], capsys,
+    )  # fmt: skip
+    assert rc == 0, err
+    doc = _strict_json(js2)
+    assert doc["schema"] == "mlauvv.select-eval-table/1"
+    assert any(r["closed_gap"] is None for r in doc["results"])

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import sys
+from pathlib import Path
 from typing import Any
 
 from mlauvv.framework.core.metrics import ErrorStats
@@ -21,6 +22,20 @@ def emit(command: str, doc: dict[str, Any]) -> None:
     out = {"schema": f"mlauvv.{command}/{VERSION}", **doc}
     sys.stdout.write(json.dumps(jsonable(out), allow_nan=False) + "\n")
     sys.stdout.flush()
+
+
+def write_file(command: str, doc: dict[str, Any], path: str | Path) -> None:
+    """Write ``doc`` (with its schema name) to ``path`` as indented strict JSON, atomically.
+
+    ``json.dumps`` would write NaN (a closed gap where SBS equals VBS) as a bare ``NaN``, which
+    strict readers (jq, JavaScript, Go) refuse: non-finite numbers follow the run logs' rule.
+    """
+    from mlauvv.framework.core import safeio
+
+    out = {"schema": f"mlauvv.{command}/{VERSION}", **doc}
+    text = json.dumps(jsonable(out), indent=1, allow_nan=False)
+    with safeio.atomic_path(Path(path)) as tmp:
+        tmp.write_text(text + "\n", encoding="utf-8")
 
 
 def stats(method: str, s: ErrorStats) -> dict[str, Any]:

@@ -7,7 +7,6 @@ Features for a table's frames come from, in order: ``--features-table F.csv``; `
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
@@ -15,6 +14,7 @@ import typer
 from rich.table import Table
 
 from mlauvv.cli import app, console
+from mlauvv.cli.jsonout import write_file
 from mlauvv.cli.progress import progress_bar
 from mlauvv.errors import ConfigError, DataError
 from mlauvv.framework.core import safeio
@@ -269,8 +269,7 @@ def select_eval_command(
             "results": [r.__dict__ for r in rep.results],
             "class_maps": {str(k): v for k, v in rep.class_maps.items()},
         }  # fmt: skip
-        with safeio.atomic_path(json_out) as tmp:
-            tmp.write_text(json.dumps(doc, indent=1, allow_nan=True), encoding="utf-8")
+        write_file("select-eval-table", doc, json_out)
 
 
 @app.command("export-aslib")

@@ -7,7 +7,6 @@ performance tables with one fold per flight) and run
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
@@ -15,6 +14,7 @@ from rich.progress import BarColumn, Progress, TextColumn
 from rich.table import Table
 
 from mlauvv.cli import console
+from mlauvv.cli.jsonout import write_file
 from mlauvv.errors import ConfigError
 
 ASLIB_SELECTORS = "single-best,pairwise-rf,regression-rf,knn,auto"
@@ -22,6 +22,11 @@ ASLIB_SELECTORS = "single-best,pairwise-rf,regression-rf,knn,auto"
 
 def _fmt(v: float) -> str:
     return f"{v:.3f}" if np.isfinite(v) else "n/a"
+
+
+def _ratio(a: float, b: float) -> str:
+    """``a / b`` to three decimals; n/a where the best fixed is perfect (0) or undefined."""
+    return _fmt(a / b) if b > 0 else "n/a"
 
 
 def run_scenario_eval(
@@ -65,14 +70,11 @@ def run_scenario_eval(
             if s.selector in selectors and s.selector not in ("single-best", "oracle"):
                 console.print(
                     f"{s.selector}: accumulated error / best fixed = "
-                    f"{s.extras['error_m'] / best:.3f}; cost / best fixed = "
-                    f"{s.cost / min(rep.fixed.values()):.3f}"
+                    f"{_ratio(s.extras['error_m'], best)}; cost / best fixed = "
+                    f"{_ratio(s.cost, min(rep.fixed.values()))}"
                 )
     if json_out is not None:
-        from mlauvv.framework.core import safeio
-
-        with safeio.atomic_path(Path(json_out)) as tmp:
-            tmp.write_text(json.dumps(rep.to_dict(), indent=1), encoding="utf-8")
+        write_file("select-eval", rep.to_dict(), json_out)
 
 
 def aslib_eval(
@@ -137,13 +139,10 @@ def _judge_model(scen, path: Path, json_out: Path | None) -> None:
         f"instances included); pre-solving schedule: {m.schedule.describe()}"
     )
     if json_out is not None:
-        from mlauvv.framework.core import safeio
-
         doc = {"selector": m.selector_name, "cost": float(charged.mean()), "solved": solved,
                "closed_gap": gap, "schedule": m.schedule.to_json(),
                "backup": m.schedule.backup or None}  # fmt: skip
-        with safeio.atomic_path(Path(json_out)) as tmp:
-            tmp.write_text(json.dumps(doc, indent=1), encoding="utf-8")
+        write_file("select-eval-model", doc, json_out)
 
 
 def flights_eval(tables: str, selectors: str | None, json_out: Path | None, load) -> None:
