@@ -31,7 +31,7 @@ def test_version(capsys):
 def test_shell_completion_script_and_completions(capsys):
     assert main(["--show-completion", "bash"]) == 0
     script = capsys.readouterr().out
-    assert "_MLAUVV_COMPLETE" in script and "complete" in script
+    assert "_MLAUVV_COMPLETE" in script and "complete" in script, script
     # What the installed script asks for when the user types "mlauvv fl<TAB>".
     r = _mlauvv(
         env_extra={
@@ -40,7 +40,9 @@ def test_shell_completion_script_and_completions(capsys):
             "COMP_CWORD": "1",
         }
     )
-    assert set(r.stdout.split()) == {"flight", "fly"}
+    # The subprocess's stderr in the message: this check failed in some loaded full-suite runs
+    # and passed alone, and the cause was never seen.
+    assert set(r.stdout.split()) == {"flight", "fly"}, (r.returncode, r.stdout, r.stderr)
     r = _mlauvv(
         env_extra={
             "_MLAUVV_COMPLETE": "complete_bash",
@@ -48,7 +50,7 @@ def test_shell_completion_script_and_completions(capsys):
             "COMP_CWORD": "1",
         }
     )
-    assert "export" in r.stdout.split()
+    assert "export" in r.stdout.split(), (r.returncode, r.stdout, r.stderr)
 
 
 def test_piped_tables_are_not_cut_to_80_columns():
