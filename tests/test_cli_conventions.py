@@ -28,10 +28,13 @@ def test_version(capsys):
     assert capsys.readouterr().out.strip() == f"mlauvv {metadata.version('mlauvv')}"
 
 
-def test_shell_completion_script_and_completions(capsys):
-    assert main(["--show-completion", "bash"]) == 0
-    script = capsys.readouterr().out
-    assert "_MLAUVV_COMPLETE" in script and "complete" in script, script
+def test_shell_completion_script_and_completions():
+    # In a fresh process, as a user's shell runs it: in process, under capsys, the script came
+    # out empty in some loaded full-suite runs and whole alone (cause not found).
+    r = _mlauvv("--show-completion", "bash")
+    assert r.returncode == 0, r.stderr
+    script = r.stdout
+    assert "_MLAUVV_COMPLETE" in script and "complete" in script, (r.stdout, r.stderr)
     # What the installed script asks for when the user types "mlauvv fl<TAB>".
     r = _mlauvv(
         env_extra={
