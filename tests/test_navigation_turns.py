@@ -86,10 +86,21 @@ def test_the_coasted_chord_of_a_quarter_turn_points_at_the_mean_heading():
         90.0,
         1.0,
     )
+    from mlauvv.framework.navigation.coasting import coast_displacement
     from mlauvv.framework.navigation.heading import HeadingState
 
     h = HeadingState(mean=0.0, var=10.0**2)
-    m = nav._coast(last, 90.0, h, 5.0, 1, "blank")
+    cfg = nav.config
+    m = coast_displacement(
+        last,
+        90.0,
+        h,
+        5.0,
+        1,
+        "blank",
+        sigma_mps=cfg.coast_sigma_mps,
+        wind_ratio=cfg.coast_wind_ratio,
+    )
     radius = 20.0 / (math.pi / 2)
     np.testing.assert_allclose(m.position, [radius, radius], atol=1e-6)  # NE chord, 18 m
     # Wider across the chord (heading sigma) and along it (the wind after a 90 deg turn).

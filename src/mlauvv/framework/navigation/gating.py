@@ -105,3 +105,22 @@ def ambiguity_gate(fix: Measurement, min_relative_margin: float) -> Measurement:
         reason=f"{AMBIGUOUS_PREFIX}: the second peak is within {100 * rel:.1f} % of the first "
         f"(< {100 * min_relative_margin:g} %)",
     )
+
+
+def accept_fix(
+    fix: Measurement, lost: str | None, *, min_confidence: float, min_margin: float
+) -> Measurement:
+    """A pipeline's fix after the confidence and ambiguity gates; while ``lost`` (the reason
+    the window gave way to a whole-reference search) a valid one is marked relocalised."""
+    if fix.valid and np.isfinite(fix.confidence) and fix.confidence < min_confidence:
+        return fix.with_(
+            valid=False,
+            reason=f"gated: confidence {fix.confidence:.3g} < {min_confidence:.3g}",
+        )
+    fix = ambiguity_gate(fix, min_margin)
+    if lost is not None and fix.valid:
+        return fix.with_(
+            status="relocalised",
+            reason=f"{RELOCALIZE_PREFIX}: whole-reference search ({lost})",
+        )
+    return fix

@@ -243,3 +243,18 @@ def check_footprint(frame: Frame, ref: ReferenceMap) -> None:
             f"{frame.altitude:g} m, more than the whole {rw:.0f} x {rh:.0f} m reference "
             f"{ref.source or ''}: nothing to match it in (a larger reference, or lower frames)"
         )
+
+
+def start_position(frame: Frame, start: np.ndarray | None) -> np.ndarray:
+    """Where the loop starts: ``start`` if given, else the first frame's truth."""
+    if start is not None:
+        s = np.asarray(start, float).reshape(2)
+    elif frame.position is not None:
+        s = np.asarray(frame.position, float)
+    else:
+        raise DataError(
+            f"navigator: frame {frame.index} ({frame.name}) has no position to start from; pass start="
+        )
+    if not np.isfinite(s).all():
+        raise DataError(f"navigator: start position {s.tolist()} is not finite")
+    return s

@@ -23,13 +23,14 @@ from mlauvv.framework.core.types import Flight, Frame, Measurement, ReferenceMap
 from mlauvv.framework.evaluation.pipeline import Pipeline
 from mlauvv.framework.navigation.chains import FixChain
 from mlauvv.framework.navigation.choosers import FixedChooser, PipelineChooser, SelectorChooser
+from mlauvv.framework.navigation.coasting import coast_displacement
 from mlauvv.framework.navigation.config import NavigatorConfig
 from mlauvv.framework.navigation.fixes import Candidate, confirm, request_fix, with_heading
 from mlauvv.framework.navigation.gating import (
     CHI2_2DOF_999,
     GATE_PREFIX,
     RELOCALIZE_PREFIX,
-    ambiguity_gate,
+    accept_fix,
     fuse_fix,
     innovation_gate,
     ungate,
@@ -46,6 +47,7 @@ from mlauvv.framework.navigation.loop_helpers import (
     correct_heading,
     finite,
     keep_on_reference,
+    start_position,
     variance,
     widen_by_heading,
 )
@@ -156,7 +158,7 @@ class Navigator:
             vo_raw: Measurement | None = None
             if prev is None:
                 check_footprint(frame, ref)
-                mean0 = self._start(frame, start)
+                mean0 = start_position(frame, start)
                 self.start_ = mean0
                 self.fuser.initialize(mean0, np.eye(2) * cfg.init_sigma_m**2, rng=rng)
                 on_map = bool(ref.contains(*mean0))  # else it may still be flying towards it
@@ -177,7 +179,16 @@ class Navigator:
                 elif last_vo is not None and coasted < cfg.coast_frames:
                     coasted += 1
                     vo_raw = vo_meas
-                    vo_meas = self._coast(last_vo, h_before, heading, dt, coasted, vo_raw.reason)
+                    vo_meas = coast_displacement(
+                        last_vo,
+                        h_before,
+                        heading,
+                        dt,
+                        coasted,
+                        vo_raw.reason,
+                        sigma_mps=cfg.coast_sigma_mps,
+                        wind_ratio=cfg.coast_wind_ratio,
+                    )
                 if vo_raw is not None or not vo_meas.valid:
                     track.restart()  # the chain of VO between fixes is broken
                 vo_link = vo_meas  # what links two fixes is where VO says it moved
@@ -330,79 +341,9 @@ class Navigator:
         heading.coast(turn_prior, turn_var, step, unseen)
         return meas
 
-    def _coast(
-        self,
-        last: tuple[Measurement, float, float],
-        h_before: float,
-        heading: HeadingState,
-        dt: float,
-        k: int,
-        why: str,
-    ) -> Measurement:
-        """The last valid displacement carried over a VO gap (constant speed, constant turn
-        rate): scaled by the frame interval and laid along the chord of the turn the heading
-        state made over this interval (``h_before`` to ``heading.mean``): pointing at the mean
-        heading, shortened by ``sinc`` of half the turn (a U-turn's chord is 2/pi of its arc).
-
-        Less certain with every coasted frame ``k`` (:attr:`NavigatorConfig.coast_sigma_mps`),
-        across the chord by the heading's own sigma, and along it by how much a wind may change
-        the ground speed after the turn since the last valid VO (see
-        :attr:`NavigatorConfig.coast_wind_ratio`): at a strip turn a fixed wing flies back
-        into or with the wind, and its ground speed halves or doubles.
-        """
-        cfg = self.config
-        meas, last_heading, last_dt = last
-        turn_here = wrap180(heading.mean - h_before)
-        mid = h_before + turn_here / 2.0
-        turn = float(np.deg2rad(wrap180(mid - last_heading)))
-        # Headings turn clockwise from north: rotate (east, north) by -turn in math sense.
-        c, s = np.cos(turn), np.sin(turn)
-        d = meas.position.copy()
-        d = np.array([c * d[0] + s * d[1], -s * d[0] + c * d[1]])
-        if np.isfinite(dt) and np.isfinite(last_dt) and dt > 0 and last_dt > 0:
-            d = d * (dt / last_dt)
-        half = np.deg2rad(turn_here) / 2.0
-        d = d * (np.sin(half) / half if abs(half) > 1e-9 else 1.0)
-        base = meas.covariance if meas.covariance is not None else np.zeros((2, 2))
-        step = dt if np.isfinite(dt) and dt > 0 else 1.0
-        cov = base + np.eye(2) * k * (cfg.coast_sigma_mps * step) ** 2
-        length = float(np.hypot(*d))
-        if length > 0:
-            u = d / length
-            across = np.array([-u[1], u[0]])
-            s_head = np.deg2rad(min(heading.sigma, 90.0))
-            since = np.deg2rad(wrap180(heading.mean - last_heading))
-            s_along = length * cfg.coast_wind_ratio * 2.0 * abs(np.sin(since / 2.0))
-            cov = cov + (length * s_head) ** 2 * np.outer(across, across)
-            cov = cov + s_along**2 * np.outer(u, u)
-        return Measurement(
-            position=d,
-            covariance=cov,
-            confidence=float("nan"),
-            valid=True,
-            reason=f"coasting {k}: last valid displacement turned {np.rad2deg(turn):+.1f} deg "
-            f"({why})",
-            source=f"{meas.source}:coast",
-            runtime_ms=0.0,
-            kind="displacement",
-        )
-
     @property
     def _vo_name(self) -> str:
         return getattr(self.vo, "name", "") or type(self.vo).__name__
-
-    def _start(self, frame: Frame, start: np.ndarray | None) -> np.ndarray:
-        if start is not None:
-            s = np.asarray(start, float).reshape(2)
-        elif frame.position is not None:
-            s = np.asarray(frame.position, float)
-        else:
-            raise DataError(
-                f"navigator: frame {frame.index} ({frame.name}) has no position to start from; pass start="
-            )
-        if not np.isfinite(s).all():
-            raise DataError(f"navigator: start position {s.tolist()} is not finite")
-        return s
 
     def _fix(self, frame, ref, prediction, name, faults, stage, lost, window, heading, reach):
         cfg = self.config
@@ -424,18 +365,12 @@ class Navigator:
         fix = self._contain(faults, frame, "fix", name, stage, locate)
         if fix is None:
             return Measurement.invalid(f"pipeline {name} raised: {faults[-1].error}", source=name)
-        if fix.valid and np.isfinite(fix.confidence) and fix.confidence < cfg.min_confidence:
-            return fix.with_(
-                valid=False,
-                reason=f"gated: confidence {fix.confidence:.3g} < {cfg.min_confidence:.3g}",
-            )
-        fix = ambiguity_gate(fix, cfg.fix_min_margin if lost is None else cfg.reloc_min_margin)
-        if lost is not None and fix.valid:
-            return fix.with_(
-                status="relocalised",
-                reason=f"{RELOCALIZE_PREFIX}: whole-reference search ({lost})",
-            )
-        return fix
+        return accept_fix(
+            fix,
+            lost,
+            min_confidence=cfg.min_confidence,
+            min_margin=cfg.fix_min_margin if lost is None else cfg.reloc_min_margin,
+        )
 
     @staticmethod
     def _timed(stage: dict[str, float], key: str, fn, *args):
