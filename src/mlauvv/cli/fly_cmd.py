@@ -29,6 +29,7 @@ from mlauvv.framework.navigation.fly import (
 )
 from mlauvv.framework.navigation.navigator import (
     CHI2_2DOF_999,
+    FallbackChooser,
     FixedChooser,
     SelectorChooser,
 )
@@ -54,6 +55,14 @@ def make_chooser(selector: str | None, table: Path | None = None) -> Any:
 
         data = SelectionData.from_table(PerformanceTable.load_csv(table))
         return FixedChooser(single_best(data))
+    if "," in selector and not Path(selector).exists():
+        specs = [p.strip() for p in selector.split(",")]
+        if not all("+" in p for p in specs) or len(set(specs)) < len(specs):
+            raise ConfigError(
+                f"--selector {selector!r}: a fallback schedule is distinct pipeline specs "
+                f"separated by commas, such as '{DEFAULT_PIPELINE},none+sobel+ncc'"
+            )
+        return FallbackChooser(specs)
     if "+" in selector and not Path(selector).exists():
         return FixedChooser(selector)
     path = Path(selector)
@@ -71,6 +80,8 @@ def describe_chooser(chooser: Any) -> dict[str, Any]:
     """What picked the pipelines, for the run's metadata."""
     if isinstance(chooser, FixedChooser):
         return {"kind": "fixed", "pipeline": chooser.pipeline}
+    if isinstance(chooser, FallbackChooser):
+        return {"kind": "fallback", "pipelines": list(chooser.pipelines)}
     sel = getattr(chooser, "selector", None)
     return {
         "kind": "selector",
@@ -250,8 +261,9 @@ def fly(
     ),
     selector: str = typer.Option(
         None,
-        help=f"A selector model file, 'single-best' (with --table), or a pipeline such as "
-        f"'{DEFAULT_PIPELINE}' (the default).",
+        help=f"A selector model file, 'single-best' (with --table), a pipeline such as "
+        f"'{DEFAULT_PIPELINE}' (the default), or a fallback schedule 'A,B,...': B runs on a "
+        "frame only when A's fix is refused or missing, and so on.",
     ),
     table: Path = typer.Option(None, help="Performance table of a training flight (single-best)."),
     q: float = typer.Option(2.57, help="Tsallis q of the NExt-PF likelihood, in [0, 3)."),

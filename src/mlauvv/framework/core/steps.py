@@ -21,6 +21,9 @@ class Choice:
     feature_names: tuple[str, ...] = ()
     probabilities: dict[str, float] = field(default_factory=dict)
     runtime_ms: float = 0.0
+    fallbacks: tuple[str, ...] = ()
+    """Pipelines to run, in order, on this frame while the fix so far is invalid (refused by a
+    gate, no match); ``pipeline`` is then the one whose fix the frame used."""
 
 
 @dataclass(frozen=True)

@@ -1,8 +1,10 @@
-"""Who picks the pipeline for a frame: a fixed pipeline, or a trained selector over features."""
+"""Who picks the pipeline for a frame: a fixed pipeline, an ordered fallback schedule, or a
+trained selector over features."""
 
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 from typing import Any, Protocol
 
 import numpy as np
@@ -33,6 +35,24 @@ class FixedChooser:
 
     def choose(self, frame: Frame) -> Choice:
         return Choice(self.pipeline)
+
+
+class FallbackChooser:
+    """An ordered schedule of pipelines: the first on every frame, each next one only while the
+    fix so far is invalid (a gate refused it, or no match). Computes no features.
+
+    On held-out flight tables (bench_cheap_robust ``--set held2``) this gated fallback in the
+    single best's order beat every one-pipeline-a-frame selector (docs/selection-flights.md)."""
+
+    def __init__(self, pipelines: Sequence[str]):
+        self.pipelines = tuple(pipelines)
+
+    @property
+    def candidates(self) -> list[str]:
+        return list(self.pipelines)
+
+    def choose(self, frame: Frame) -> Choice:
+        return Choice(self.pipelines[0], fallbacks=self.pipelines[1:])
 
 
 class SelectorChooser:

@@ -159,7 +159,9 @@ def consistent_search(
     scores = [score(h) for h in coarse]
     top = int(np.argmax(scores))
     if not np.isfinite(scores[top]):
-        return at(coarse[top])
+        # No heading places the frame within reach: the state's own heading's fix, for the gate
+        # to judge, not the span's edge heading's (an arbitrary one).
+        return asked
     # The true heading's peak is narrow in heading (a street grid turned by a few degrees no
     # longer lines up) and a false one's broad, so a coarse step can rank the false one first:
     # the best REFINE_CANDIDATES coarse local maxima are all refined before one is chosen.

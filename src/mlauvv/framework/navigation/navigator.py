@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Iterable, Iterator
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -22,7 +23,12 @@ from mlauvv.framework.core.steps import Choice, Fault, Step
 from mlauvv.framework.core.types import Flight, Frame, Measurement, ReferenceMap
 from mlauvv.framework.evaluation.pipeline import Pipeline
 from mlauvv.framework.navigation.chains import FixChain
-from mlauvv.framework.navigation.choosers import FixedChooser, PipelineChooser, SelectorChooser
+from mlauvv.framework.navigation.choosers import (
+    FallbackChooser,
+    FixedChooser,
+    PipelineChooser,
+    SelectorChooser,
+)
 from mlauvv.framework.navigation.coasting import coast_displacement
 from mlauvv.framework.navigation.config import NavigatorConfig
 from mlauvv.framework.navigation.fixes import Candidate, confirm, request_fix, with_heading
@@ -57,6 +63,7 @@ from mlauvv.framework.navigation.windows import (
     footprint_side_m,
     lost_reason,
     position_sigma_m,
+    reach_sigma,
     window_side_m,
 )
 
@@ -65,6 +72,7 @@ __all__ = [
     "GATE_PREFIX",
     "RELOCALIZE_PREFIX",
     "Choice",
+    "FallbackChooser",
     "Fault",
     "FixedChooser",
     "Navigator",
@@ -245,7 +253,7 @@ class Navigator:
                 lost,
                 window,
                 heading,
-                k * sigma,
+                k * reach_sigma(sigma, frame.altitude),
             )
             if lost is not None:
                 fix, candidate = confirm(
@@ -259,6 +267,13 @@ class Navigator:
             else:
                 candidate = None
             fix = innovation_gate(fix, prediction, predicted.covariance, cfg.gate_chi2)
+            for name in choice.fallbacks if lost is None else ():
+                if fix.valid:
+                    break
+                fix = self._fix(frame, ref, prediction, name, faults, stage, lost, window,
+                                heading, k * reach_sigma(sigma, frame.altitude))  # fmt: skip
+                fix = innovation_gate(fix, prediction, predicted.covariance, cfg.gate_chi2)
+                choice = replace(choice, pipeline=name)  # the log names the fix's pipeline
             if lost is None:
                 fix = chain.check(fix, vo_link, prediction, predicted.covariance)
             else:

@@ -122,3 +122,17 @@ def lost_reason(
             f"half the {window_m:.0f} m window"
         )
     return None
+
+
+FIX_TILT_DEG = 2.0
+"""Attitude error a nadir fix does not model: the frame's centre lands altitude x tan(tilt) off."""
+
+
+def reach_sigma(sigma_m: float, altitude_m: float) -> float:
+    """How far (1 sigma) a true fix may land from the prediction: the prediction's own sigma and
+    the fix's floor from an unmodelled tilt (21 m at 600 m). With the prediction's alone (5 m at
+    the start) a heading search at 600 m kept only a wrong heading's peak within reach and
+    turned the state 36 deg off at frame 0 (NAIP 2010 on 2020, seed 80: lost, 839 m)."""
+    alt = abs(float(altitude_m))
+    floor = alt * math.tan(math.radians(FIX_TILT_DEG)) if math.isfinite(alt) else 0.0
+    return math.hypot(float(sigma_m), floor)
