@@ -243,17 +243,9 @@ class Navigator:
                 window_m=window,
                 k=k,
             )
+            reach = k * reach_sigma(sigma, frame.altitude)
             fix = self._fix(
-                frame,
-                ref,
-                prediction,
-                choice.pipeline,
-                faults,
-                stage,
-                lost,
-                window,
-                heading,
-                k * reach_sigma(sigma, frame.altitude),
+                frame, ref, prediction, choice.pipeline, faults, stage, lost, window, heading, reach
             )
             if lost is not None:
                 fix, candidate = confirm(
@@ -270,8 +262,9 @@ class Navigator:
             for name in choice.fallbacks if lost is None else ():
                 if fix.valid:
                     break
-                fix = self._fix(frame, ref, prediction, name, faults, stage, lost, window,
-                                heading, k * reach_sigma(sigma, frame.altitude))  # fmt: skip
+                fix = self._fix(
+                    frame, ref, prediction, name, faults, stage, lost, window, heading, reach
+                )
                 fix = innovation_gate(fix, prediction, predicted.covariance, cfg.gate_chi2)
                 choice = replace(choice, pipeline=name)  # the log names the fix's pipeline
             if lost is None:
